@@ -18,6 +18,7 @@ OBJECTS = "objects"  # ("objects", name): [7] pose, pos (m) + quaternion (w, x, 
 
 OBSERVATION = "observation"  # [16] model input: follower signals named by config (default pos, torque)
 ACTION = "action"  # [16] model output: leader pos (rad) and torque (N*m), `horizon` steps ahead
+ACTION_SIGNALS = (POS, TORQUE)  # ACTION = cat of the leader's signals in this order (8 + 8)
 IS_INIT = "is_init"  # [1] bool, first step of an episode (TorchRL's InitTracker key)
 NEXT = "next"
 DONE = "done"
@@ -32,6 +33,8 @@ LSTM_H = "recurrent_state_h"  # [num_layers, hidden]
 LSTM_C = "recurrent_state_c"  # [num_layers, hidden]
 TRANSFORMER_CONTEXT = "recurrent_state_context"  # [capacity, 16] last inputs, oldest first
 TRANSFORMER_FILL = "recurrent_state_fill"  # [1] int64, how many context rows are filled
+FEATURES = "features"  # an encoder's hidden features inside its own tensordict (LSTM output before the head)
+LPF_STATE = "recurrent_state_lpf"  # [16] low-pass filtered action of the previous step (evaluate.lpf_tau)
 
 
 def signal_key(side: str, signal: str) -> tuple[str, str]:

@@ -1,0 +1,156 @@
+"""Outputs of the closed-loop evaluation: Table II-style table, per-trial records, figure, video.
+
+Every file is written atomically (temporary sibling + os.replace).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ssm_imitation.data.atomic import atomic_path, atomic_write_json, atomic_write_text
+from ssm_imitation.evaluate.metrics import FAILURE_KINDS
+
+AXIS_NAMES = ("J1", "J2", "J3", "J4", "J5", "J6", "J7", "grip")
+
+
+def success_table(rows: Sequence[dict]) -> str:
+    """Markdown table in the layout of the paper's Table II: one row per model, one column per task.
+
+    Each row is a dict with `label` (e.g. "Mamba (w=20, 4x speed)"), `task`, `successes`, `trials`;
+    rows with the same label share a table row. Cells read "k/n" ("-/n" without a success criterion).
+    """
+    labels, tasks, cells = [], [], {}
+    for r in rows:
+        for key in ("label", "task", "successes", "trials"):
+            if key not in r:
+                raise KeyError(f"success_table row {r!r} lacks {key!r}")
+        if r["label"] not in labels:
+            labels.append(r["label"])
+        if r["task"] not in tasks:
+            tasks.append(r["task"])
+        if (r["label"], r["task"]) in cells:
+            raise ValueError(f"success_table: two rows for {r['label']!r} on {r['task']!r}")
+        cells[r["label"], r["task"]] = f"{r['successes']}/{r['trials']}"
+    lines = ["| Model | " + " | ".join(tasks) + " |", "|---|" + "---|" * len(tasks)]
+    for label in labels:
+        lines.append(f"| {label} | " + " | ".join(cells.get((label, t), "-") for t in tasks) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _fmt(x) -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, float):
+        return f"{x:.4g}"
+    return str(x)
+
+
+def details_table(summary: dict) -> str:
+    """Markdown table of one run's summary: rate with its Wilson interval, failures, smoothness."""
+    if summary["successes"] is None:
+        rate = f"no success criterion ({summary['trials']} trials)"
+    else:
+        lo, hi = summary["success_ci95"]
+        rate = f"{summary['successes']}/{summary['trials']} (95% Wilson {lo:.2f}-{hi:.2f})"
+    rows = [("success", rate), ("failures", ", ".join(f"{k} {summary['failures'][k]}" for k in FAILURE_KINDS))]
+    for key, text in METRIC_LABELS.items():
+        if summary.get(key) is not None:
+            rows.append((text, _fmt(summary[key])))
+    return "| metric | value |\n|---|---|\n" + "".join(f"| {a} | {b} |\n" for a, b in rows)
+
+
+# Summary keys (means over trials) and their table labels, with units.
+METRIC_LABELS = {
+    "jerk_reference": "mean squared jerk, commanded reference (rad^2/s^6)",
+    "jerk_follower": "mean squared jerk, follower (rad^2/s^6)",
+    "hf_share_reference": "power share above cut-off, commanded reference",
+    "hf_share_follower": "power share above cut-off, follower",
+    "hf_cutoff_hz": "cut-off frequency (Hz)",
+    "tracking_rms": "tracking error, reference vs follower (rad RMS)",
+    "trajectory_rms": "trajectory error vs nearest demonstration (rad RMS)",
+    "stops_after_two": "share of trials that stop after two cycles",
+    "demo_jerk_reference": "demonstrations: mean squared jerk, leader (rad^2/s^6)",
+    "demo_hf_share_reference": "demonstrations: power share above cut-off, leader",
+    "trial_wall_s": "wall time of one trial (s)",
+    "model_share": "share of the trial's wall time in the policy",
+}
+
+
+def write_records(folder: Path, records: list[dict]) -> tuple[Path, Path]:
+    """Per-trial records as `trials.csv` and `trials.json` in `folder`; returns both paths."""
+    if not records:
+        raise ValueError("write_records: no trial records")
+    fields = list(records[0])
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=fields, lineterminator="\n")
+    writer.writeheader()
+    for r in records:
+        if list(r) != fields:
+            raise ValueError(f"write_records: record fields {list(r)} differ from {fields}")
+        writer.writerow({k: "" if v is None else v for k, v in r.items()})
+    folder = Path(folder)
+    return atomic_write_text(folder / "trials.csv", buf.getvalue()), atomic_write_json(folder / "trials.json", records)
+
+
+def plot_reference_vs_follower(path: Path, traces: dict[str, dict], dt: float) -> Path:
+    """PNG of commanded leader angle vs follower angle per axis, one column per trace.
+
+    `traces` maps a column title (e.g. "success: trial 3") to {"reference": [T, 8], "follower":
+    [T, 8]} (rad), the follower taken one period after each command.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not traces:
+        raise ValueError("plot_reference_vs_follower: no traces")
+    fig, axes = plt.subplots(8, len(traces), figsize=(5.5 * len(traces), 13), sharex="col", squeeze=False)
+    for col, (title, tr) in enumerate(traces.items()):
+        ref, fol = np.asarray(tr["reference"]), np.asarray(tr["follower"])
+        t = (np.arange(len(ref)) + 1) * dt
+        for ax_i in range(8):
+            ax = axes[ax_i, col]
+            ax.plot(t, ref[:, ax_i], lw=1.2, label="commanded (leader ref)")
+            ax.plot(t, fol[:, ax_i], lw=1.0, ls="--", label="follower")
+            ax.set_ylabel(f"{AXIS_NAMES[ax_i]} (rad)")
+            ax.grid(alpha=0.3)
+        axes[0, col].set_title(title)
+        axes[-1, col].set_xlabel("time (s)")
+    axes[0, 0].legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=90)
+    plt.close(fig)
+    return path
+
+
+def write_video(path: Path, frames: list[np.ndarray], fps: float) -> Path:
+    """MP4 (mp4v) of RGB frames [H, W, 3] uint8, with OpenCV (installed with robosuite)."""
+    import cv2
+
+    if not frames:
+        raise ValueError("write_video: no frames")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")  # OpenCV needs the suffix
+    h, w = frames[0].shape[:2]
+    writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (w, h))
+    if not writer.isOpened():
+        raise RuntimeError(f"OpenCV cannot write a video at {tmp}")
+    try:
+        for f in frames:
+            writer.write(cv2.cvtColor(np.ascontiguousarray(f), cv2.COLOR_RGB2BGR))
+    finally:
+        writer.release()
+    os.replace(tmp, path)
+    return path

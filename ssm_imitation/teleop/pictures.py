@@ -1,0 +1,106 @@
+"""Pictures of a demonstration set, saved in its folder (matplotlib Agg, MuJoCo offscreen).
+
+* `signals.png`: leader (solid) and follower (dashed) angle (rad) and torque (N*m) of the 8 axes
+  over time (s) for the first few demonstrations.
+* `stills.png`: the scene at the end of the grasp and of the release of demonstration 0 (for the
+  up-and-down tasks: at the top of the first stroke and at the end), re-simulated from its seed
+  with `MUJOCO_GL=egl` offscreen rendering.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ssm_imitation.keys import FOLLOWER, LEADER, N_AXES, POS, TIME, TORQUE
+
+STILL_SEGMENTS = ("grasp", "release")  # a still at the end of each (first occurrence)
+SIGNALS_PNG = "signals.png"
+STILLS_PNG = "stills.png"
+
+
+def plot_signals(demos, path: Path, n: int = 3) -> Path:
+    """Leader/follower angle and torque of the 8 axes for the first `n` episodes, as a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    episodes = demos.episodes("all")[:n]
+    fig, axes = plt.subplots(N_AXES, 2, figsize=(12, 2.0 * N_AXES), sharex=True)
+    for e, (ep, colour) in enumerate(zip(episodes, plt.cm.tab10.colors)):
+        t = ep.get(TIME).squeeze(-1).numpy()
+        for col, (sig, unit) in enumerate(((POS, "rad"), (TORQUE, "N m"))):
+            lead, foll = ep.get((LEADER, sig)).numpy(), ep.get((FOLLOWER, sig)).numpy()
+            for a in range(N_AXES):
+                ax = axes[a, col]
+                ax.plot(t, lead[:, a], color=colour, lw=1.0, label=f"demo {e} leader" if a == 0 else None)
+                ax.plot(t, foll[:, a], color=colour, lw=1.0, ls="--", label=f"demo {e} follower" if a == 0 else None)
+                ax.set_ylabel(f"axis {a + 1} {sig} ({unit})", fontsize=8)
+    axes[0, 0].legend(fontsize=7, ncol=2)
+    for ax in axes[-1]:
+        ax.set_xlabel("time (s)")
+    fig.suptitle(f"{demos.meta['task']['name']}: leader (solid) and follower (dashed)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return path
+
+
+def render_stills(cfg, folder: Path, meta: dict, path: Path, size: tuple[int, int] = (360, 480)) -> Path:
+    """Re-simulate demonstration 0 from its seed and render the scene at its key moments."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import mujoco
+
+    from ssm_imitation.collect import Teleoperation
+
+    session = Teleoperation(cfg)
+    names = [s.name for s in session.plan.segments]
+    wanted = [s for s in STILL_SEGMENTS if s in names] or [names[1], names[-1]]
+    model, data = session.env.sim.model._model, session.env.sim.data._data
+    cams = [model.camera(i).name for i in range(model.ncam)]
+    camera = next((c for c in ("frontview", "agentview") if c in cams), -1)
+    frames: dict[str, tuple[float, np.ndarray]] = {}
+    prev = [None]
+    with mujoco.Renderer(model, *size) as renderer:
+
+        def on_period(k: int, operator) -> None:
+            if prev[0] in wanted and prev[0] not in frames and (operator.segment != prev[0] or operator.finished):
+                renderer.update_scene(data, camera=camera)
+                frames[prev[0]] = (k * session.period, renderer.render().copy())
+            prev[0] = operator.segment
+
+        episode = meta["episodes"][0]
+        session.run(0, int(episode["seed"]), on_period=on_period)
+    fig, axes = plt.subplots(1, len(wanted), figsize=(5 * len(wanted), 4))
+    for ax, name in zip(np.atleast_1d(axes), wanted):
+        if name in frames:
+            t, img = frames[name]
+            ax.imshow(img)
+            ax.set_title(f"end of {name} (t = {t:.1f} s)")
+        ax.axis("off")
+    fig.suptitle(f"{meta['task']['name']}: demonstration 0")
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return path
+
+
+def save_pictures(cfg, folder: Path, meta: dict) -> list[Path]:
+    """Both pictures of the set in `folder` (written via a temporary name, then renamed)."""
+    from ssm_imitation.data import load_demos
+
+    out = []
+    for name, make in ((STILLS_PNG, lambda p: render_stills(cfg, folder, meta, p)),
+                       (SIGNALS_PNG, lambda p: plot_signals(load_demos(folder), p))):
+        tmp = folder / f".{name}.{os.getpid()}.tmp.png"
+        make(tmp)
+        os.replace(tmp, folder / name)
+        out.append(folder / name)
+    return out

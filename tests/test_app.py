@@ -1,0 +1,72 @@
+"""The app end to end on tiny settings: stages, run folder, caching, errors, multirun."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from omegaconf import OmegaConf
+from synthetic_demos import write_synthetic_demos
+
+from ssm_imitation.__main__ import run
+from ssm_imitation.config import compose
+
+LENGTHS = [30, 34, 38, 30, 42, 36, 31, 40]  # model steps per synthetic demo
+TINY = ["collect.n_demos=8", "collect.n_train=6", "train.epochs=3", "stages=[train,evaluate_offline,report]"]
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def data_root(tmp_path_factory):
+    root = tmp_path_factory.mktemp("demos")
+    write_synthetic_demos(compose(["+model=mamba", f"data.root={root}", *TINY]), LENGTHS)
+    return root
+
+
+@pytest.mark.parametrize("model,window", [("mamba", "w20"), ("lstm", "w20"), ("transformer", "w20"),
+                                          ("transformer", "full")])
+def test_main_job_fills_the_run_folder(model, window, data_root, tmp_path):
+    cfg = compose([f"+model={model}", f"window={window}", f"data.root={data_root}", *TINY])
+    metrics = run(cfg, tmp_path, {"model": model, "a_init": "learned"})
+    for name in ("config.yaml", "model.safetensors", "train_state.pt", "metrics.json", "report.md", "loss_curve.csv",
+                 "figures/loss_curve.png", "figures/offline_prediction.png"):
+        assert (tmp_path / name).is_file(), name
+    assert metrics == json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["train"]["final_train_loss"] < metrics["train"]["first_train_loss"]
+    assert metrics["offline"]["episodes"] == [5, 7] and metrics["offline"]["rmse"]["mean"] > 0
+    assert "Table I" in (tmp_path / "report.md").read_text()
+
+    # same config again: nothing is recomputed
+    stamp = {p: p.stat().st_mtime_ns for p in (tmp_path / "model.safetensors", tmp_path / "figures/offline_prediction.png")}
+    assert run(cfg, tmp_path, {"model": model, "a_init": "learned"})["offline"] == metrics["offline"]
+    assert {p: p.stat().st_mtime_ns for p in stamp} == stamp
+
+
+def _app(*args, cwd, env=None, timeout=120):
+    return subprocess.run([sys.executable, "-m", "ssm_imitation", *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=timeout, env={**os.environ, **(env or {})})
+
+
+def test_invalid_combinations_get_a_clear_message(data_root, tmp_path):
+    out = _app("+model=lstm", "a_init=fixed_0.5", f"hydra.run.dir={tmp_path / 'a'}", cwd=tmp_path)
+    assert out.returncode != 0 and "a_init=fixed_0.5" in out.stderr and "Traceback" not in out.stderr
+    out = _app("+model=mamba", "window.length=35", f"data.root={data_root}", *TINY, f"hydra.run.dir={tmp_path / 'b'}",
+               cwd=tmp_path)
+    assert out.returncode != 0 and "longer than the shortest training episode" in out.stderr
+    assert "Traceback" not in out.stderr
+    out = _app(cwd=tmp_path)
+    assert out.returncode != 0 and "lstm, mamba, transformer" in out.stderr
+
+
+def test_joblib_multirun_runs_two_jobs(data_root, tmp_path):
+    out = _app("-m", "+model=mamba", f"data.root={data_root}", *TINY, "train.lr=0.001,0.002",
+               "hydra/launcher=local_parallel", f"hydra.sweep.dir={tmp_path}", cwd=tmp_path, timeout=240)
+    assert out.returncode == 0, out.stderr[-3000:]
+    jobs = sorted(p.parent for p in tmp_path.glob("*/metrics.json"))
+    assert len(jobs) == 2
+    assert sorted(OmegaConf.load(j / "config.yaml").train.lr for j in jobs) == [0.001, 0.002]
+    assert all(json.loads((j / "metrics.json").read_text())["offline"]["n_trials"] == 2 for j in jobs)

@@ -1,0 +1,206 @@
+"""Operator plans, the simulated operator and the teleoperation collector.
+
+Fast tests use tiny demos (up_down_twice cut to 2 s); the success-rate measurement of the
+object tasks is @pytest.mark.slow.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from ssm_imitation.config import compose
+from ssm_imitation.keys import FOLLOWER, LEADER, POS, TORQUE
+
+REPO = Path(__file__).resolve().parents[1]
+TINY = ["task=up_down_twice", "task.max_duration=2.0", "collect.n_demos=3", "collect.n_train=2", "collect.pictures=false"]
+
+
+def tiny_cfg(root: Path, extra=()):
+    return compose([*TINY, f"data.root={root}", *extra])
+
+
+# ---- plans --------------------------------------------------------------------------------
+def test_plans_of_all_tasks_load():
+    from ssm_imitation.teleop.plan import load_plan
+
+    for task in ("up_down_repetitive", "up_down_twice", "cup_placing", "case_loading"):
+        plan = load_plan(task)
+        assert plan.duration_s < compose([f"task={task}"]).task.max_duration - 0.5
+    assert sum(s.name == "up" for s in load_plan("up_down_repetitive").segments) == 5
+    assert sum(s.name == "up" for s in load_plan("up_down_twice").segments) == 2
+    assert load_plan("case_loading").segments[5].realign == ("box", "case")
+
+
+@pytest.mark.parametrize(
+    "raw, message",
+    [
+        ({"segments": [{"name": "a", "duration_s": -1}]}, "duration_s must be a number > 0"),
+        ({"segments": [{"name": "a", "duration_s": 1, "speed": 2}]}, "unknown keys ['speed']"),
+        ({"segments": [{"name": "a", "duration_s": 1, "to": {"anchor": "cup", "offset_m": [0, 0]}}]}, "expected 3 numbers"),
+        ({"segments": [{"name": "a", "duration_s": 1, "on_contact": "realign", "realign": {"object": "box", "anchor": "case"}}]},
+         "needs a 'to' target"),
+        ({"segments": [{"name": "a", "duration_s": 1, "gripper": "open"}]}, "gripper is an angle"),
+        ({"segments": [{"repeat": 0, "segments": []}]}, "repeat: N >= 1"),
+        ({"rpy_deg": [0, 0], "segments": [{"name": "a", "duration_s": 1}]}, "rpy_deg: expected 3 numbers"),
+    ],
+)
+def test_bad_plans_are_rejected_with_the_reason(raw, message):
+    from ssm_imitation.teleop.plan import PlanError, parse_plan
+
+    with pytest.raises(PlanError, match=re.escape(message)):
+        parse_plan({"rpy_deg": [0, 180, 0], **raw}, task="t")
+
+
+def test_missing_plan_file_names_the_path(tmp_path):
+    from ssm_imitation.teleop.plan import PlanError, load_plan
+
+    with pytest.raises(PlanError, match="no operator plan"):
+        load_plan(tmp_path / "nope.yaml")
+
+
+# ---- the operator (no simulation of the follower) -----------------------------------------
+def _operator(task: str, seed: int = 0, anchors=None):
+    from ssm_imitation.collect import SITE
+    from ssm_imitation.robot.leader import AXIS_JOINTS, LeaderArm
+    from ssm_imitation.robot.crane_x7 import INIT_ARM_QPOS, INIT_FINGER
+    from ssm_imitation.teleop.operator import Operator, OperatorSettings
+    from ssm_imitation.teleop.plan import load_plan
+
+    leader = LeaderArm()
+    q0 = np.r_[INIT_ARM_QPOS, INIT_FINGER]
+    settings = OperatorSettings.from_cfg(compose([f"task={task}"]).collect.operator)
+    axis_qpos = np.array([leader.model.joint(j).qposadr[0] for j in AXIS_JOINTS])
+    op = Operator(load_plan(task), leader.model, np.random.default_rng(seed), settings=settings, site=SITE,
+                  axis_qpos=axis_qpos, q0=q0, anchors=anchors or {}, dt=leader.dt)
+    return op, q0
+
+
+def _follow(op, q0, until, dt=0.002, stuck_in=None):
+    """Feed the operator a leader that tracks its reference perfectly (or is stuck in `stuck_in`)."""
+    q, t, names = q0.copy(), 0.0, []
+    while t < until:
+        op.torque(t, q, np.zeros(8))
+        if op.segment != stuck_in:
+            q = op._q[min(int((t - op._t0) / dt + 0.5), op._n - 1)].copy()
+        names.append(op.segment)
+        t += dt
+    return q, names
+
+
+def test_joint_reference_follows_the_cartesian_plan():
+    """The splined joint reference puts the gripper site (FK) on the minimum-jerk Cartesian path
+    and, at the end of each move, on the plan's target within its per-trial jitter."""
+    from ssm_imitation.teleop.plan import load_plan
+
+    op, _ = _operator("up_down_twice")
+    for seg in load_plan("up_down_twice").segments[:4]:
+        assert op.segment == seg.name
+        qpos = op._qpos.copy()
+        for i in [*range(0, op._n, 20), op._n - 1]:
+            qpos[op.axis_qpos] = op._q[i]
+            pos, rot = op.ik.fk(qpos)
+            assert np.linalg.norm(pos - op._path[i]) < 1e-3, (seg.name, i)
+            assert rot[2, 2] < -0.999  # the hand points down all along
+        jitter = seg.jitter_m * op.s.path_scale
+        assert np.all(np.abs(pos - np.asarray(seg.offset_m)) <= jitter + 1e-3), (seg.name, pos)
+        op._start_move(op._t0 + (op._n - 1) * op.dt)
+
+
+def test_same_seed_same_variation_other_seed_other():
+    a, _ = _operator("up_down_twice", seed=3)
+    b, _ = _operator("up_down_twice", seed=3)
+    c, _ = _operator("up_down_twice", seed=4)
+    assert np.array_equal(a._q, b._q) and a.time_scale == b.time_scale
+    assert a._q.shape != c._q.shape or not np.allclose(a._q, c._q)
+
+
+def test_operator_backs_off_and_realigns_when_the_box_meets_the_case():
+    """Case loading: the leader stops during the descent into the case (contact), the box is seen
+    4 mm off the case centre in x: the operator yields, backs off upward, shifts by about -4 mm in x."""
+    box0 = np.array([0.26, 0.10, 0.0])
+    case = np.array([0.26, -0.10, 0.005])
+    op, q0 = _operator("case_loading", anchors={"box": box0, "case": case})
+    op.see({"box": case + np.array([0.004, 0.0, 0.04])})
+    _, names = _follow(op, q0, 20.0, stuck_in="insert")
+    assert "back_off" in names and names.index("pause") < names.index("back_off")
+    realigns = [e for e in op.events if e.kind == "realign"]
+    assert realigns and realigns[0].segment == "insert"
+    dx, dy = realigns[0].shift_m
+    assert -0.0075 < dx < -0.0005 and abs(dy) < 0.004
+    assert len(realigns) == op.s.max_retries  # stuck for good: it gives up correcting and pushes on
+
+
+# ---- the collector ------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def session(tmp_path_factory):
+    from ssm_imitation.collect import Teleoperation
+
+    return Teleoperation(tiny_cfg(tmp_path_factory.mktemp("demos")))
+
+
+@pytest.fixture(scope="module")
+def tiny_run(session):
+    return session.run(0, 11)
+
+
+def test_same_seed_same_demo(session, tiny_run):
+    again = session.run(0, 11)
+    other = session.run(0, 12)
+    assert (tiny_run.td == again.td).all()
+    assert not torch.equal(tiny_run.td.get((LEADER, POS)), other.td.get((LEADER, POS)))
+
+
+def test_free_space_motion_is_transparent(tiny_run):
+    """Recorded free-space motion: theta_l - theta_f and tau_l + tau_f stay small while the arm moves."""
+    td = tiny_run.td
+    lp, fp = td.get((LEADER, POS))[:, :7], td.get((FOLLOWER, POS))[:, :7]
+    lt, ft = td.get((LEADER, TORQUE))[:, :7], td.get((FOLLOWER, TORQUE))[:, :7]
+    assert (lp.max(0).values - lp.min(0).values).max() > 0.2  # it really moved (rad)
+    assert (lp - fp).abs().max() < 0.01  # rad
+    assert (lt + ft).abs().max() < 0.3  # N*m
+    assert lt.abs().max() > 0.05  # the operator pushed (the leader's RFOB saw it)
+
+
+def _episodes_equal(a, b) -> bool:
+    return a.batch_size == b.batch_size and bool((a == b).all())
+
+
+def test_resume_after_a_killed_run_gives_the_uninterrupted_set(tmp_path, session):
+    """Kill a collection after its first finished episode, finish it in-process: same demos as
+    collecting each index from scratch with its seed."""
+    from ssm_imitation.collect import collect
+    from ssm_imitation.data import demo_folder, load_demos
+
+    cfg = tiny_cfg(tmp_path)
+    folder = demo_folder(cfg.data.root, cfg.task, cfg.collect, cfg.bilateral, seed=int(cfg.seed))
+    cmd = [sys.executable, "-m", "ssm_imitation.collect", *TINY, f"data.root={tmp_path}", "hydra.run.dir=" + str(tmp_path / "run")]
+    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 90
+        while not (folder / "episodes" / "000000").is_dir():
+            assert proc.poll() is None, "the collection ended before it was killed"
+            assert time.monotonic() < deadline, "no episode written within 90 s"
+            time.sleep(0.05)
+        os.killpg(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait()
+    n_done = len(list((folder / "episodes").iterdir()))
+    assert 1 <= n_done < 3 and not (folder / "meta.json").exists()
+    demos = load_demos(collect(cfg))
+    assert (folder / "collect_report.json").is_file()
+    for i, ep in enumerate(demos.episodes("all")):
+        info = demos.meta["episodes"][i]
+        fresh = session.run(i, info["seed"]).td
+        fresh.set("episode", torch.full_like(fresh.get("episode"), i))
+        assert _episodes_equal(ep.to_tensordict(), fresh), f"episode {i} differs after resume"
+    assert collect(cfg) == folder  # cached: returned as it is

@@ -1,0 +1,61 @@
+"""Every config group option composes; every model option builds its encoder; the app prints a config."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import hydra
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from ssm_imitation.config import compose, conf_dir
+from ssm_imitation.models import LSTM, Mamba, Transformer
+
+GROUPS = sorted(d.name for d in conf_dir().iterdir() if d.is_dir() and d.name not in ("hydra", "experiment"))
+OPTIONS = [(g, p.stem) for g in GROUPS for p in sorted((conf_dir() / g).glob("*.yaml"))]
+MODELS = {"mamba": Mamba, "lstm": LSTM, "transformer": Transformer}
+
+
+def test_model_options_are_the_encoders():
+    assert {p.stem for p in (conf_dir() / "model").glob("*.yaml")} == set(MODELS)
+
+
+@pytest.mark.parametrize("group,option", OPTIONS, ids=[f"{g}={o}" for g, o in OPTIONS])
+def test_every_group_option_composes(group, option):
+    overrides = [f"+model={option}"] if group == "model" else ["+model=mamba", f"{group}={option}"]
+    cfg = compose(overrides)
+    OmegaConf.resolve(cfg)  # every interpolation resolves
+    if "@package _global_" not in (conf_dir() / group / f"{option}.yaml").read_text():
+        assert cfg[group] is not None
+
+
+@pytest.mark.parametrize("window", ["w20", "full"])
+@pytest.mark.parametrize("model", list(MODELS))
+def test_every_model_builds_for_every_window(model, window):
+    cfg = compose([f"+model={model}", f"window={window}"])
+    encoder = hydra.utils.instantiate(cfg.model)
+    assert isinstance(encoder, MODELS[model])
+    if model == "transformer":
+        assert encoder.capacity == (cfg.window.length or cfg.task.max_steps)
+
+
+@pytest.mark.parametrize("a_init", [p.stem for p in sorted((conf_dir() / "a_init").glob("*.yaml"))])
+def test_every_a_init_builds_mamba(a_init):
+    cfg = compose(["+model=mamba", f"a_init={a_init}"])
+    encoder = hydra.utils.instantiate(cfg.model)
+    a = encoder.blocks[0].A.detach()
+    assert (a < 0).all()
+    assert hasattr(encoder.blocks[0], "A_log") == cfg.a_init.learn
+    if not cfg.a_init.learn:
+        expected = cfg.a_init.value * cfg.a_init.ratio ** torch.arange(cfg.model.d_state)
+        assert torch.allclose(a[0], expected.float())
+
+
+@pytest.mark.parametrize("model", list(MODELS))
+def test_app_prints_composed_config(model):
+    out = subprocess.run([sys.executable, "-m", "ssm_imitation", f"+model={model}", "--cfg", "job"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert f"_target_: ssm_imitation.models.{MODELS[model].__name__}" in out.stdout

@@ -1,0 +1,433 @@
+"""Demonstration store: schema checks, atomic episodes, resume after a kill, replay slices, export."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+
+from ssm_imitation.config import compose
+from ssm_imitation.data import (
+    DatasetError,
+    EpisodeWriter,
+    collection_meta,
+    demo_folder,
+    finalize,
+    is_finalized,
+    load_demos,
+    make_replay_buffer,
+    observation_from,
+)
+from ssm_imitation.data.atomic import atomic_write_json, remove_stale_tmp, tmp_sibling
+from ssm_imitation.data.robomimic import export_robomimic
+from ssm_imitation.data.robomimic import main as export_main
+from ssm_imitation.keys import (
+    DONE,
+    EPISODE,
+    FOLLOWER,
+    IS_INIT,
+    LEADER,
+    NEXT,
+    OBJECTS,
+    OBSERVATION,
+    POS,
+    SIGNALS,
+    TIME,
+    TORQUE,
+    TRUNCATED,
+)
+from ssm_imitation.seeding import derive_seed, numpy_rng
+
+N_DEMOS, N_TRAIN = 6, 4
+OBJECT = "cup"
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return compose(["task=cup_placing", f"collect.n_demos={N_DEMOS}", f"collect.n_train={N_TRAIN}"])
+
+
+def meta_of(cfg, seed=0):
+    return collection_meta(cfg.task, cfg.collect, cfg.bilateral, seed=seed, sim_dt=0.002)
+
+
+def make_episode(index: int, length: int, seed: int, period: float = 0.1, obs_signals=("pos", "torque"),
+                 objects=(OBJECT,)) -> TensorDict:
+    """A synthetic episode with the schema's keys and shapes (random signals)."""
+    g = torch.Generator().manual_seed(seed)
+    td = TensorDict({}, batch_size=[length])
+    for side in (FOLLOWER, LEADER):
+        for sig in SIGNALS:
+            td.set((side, sig), torch.randn(length, 8, generator=g))
+    td.set(OBSERVATION, observation_from(td, obs_signals))
+    td.set(EPISODE, torch.full((length,), index, dtype=torch.int64))
+    td.set(TIME, (torch.arange(length, dtype=torch.float64) * period).float().unsqueeze(-1))
+    flag = torch.zeros(length, 1, dtype=torch.bool)
+    td.set(IS_INIT, flag.clone().index_fill_(0, torch.tensor([0]), True))
+    td.set((NEXT, DONE), flag.clone().index_fill_(0, torch.tensor([length - 1]), True))
+    td.set((NEXT, TRUNCATED), flag.clone())
+    for name in objects:
+        td.set((OBJECTS, name), torch.randn(length, 7, generator=g))
+    return td
+
+
+def length_of(i: int) -> int:
+    return 30 + 7 * i
+
+
+def info_of(i: int) -> dict:
+    return {"seed": derive_seed(0, "collect", i), "success": True, "failure_kind": None, "attempts": 1 + i % 2}
+
+
+def collect(folder, cfg_or_meta, seed=0, indices=range(N_DEMOS)) -> EpisodeWriter:
+    """Write the synthetic episodes `indices`; returns the (closed) writer."""
+    meta = cfg_or_meta if isinstance(cfg_or_meta, dict) else meta_of(cfg_or_meta, seed)
+    with EpisodeWriter(folder, meta) as writer:
+        for i in indices:
+            writer.write(i, make_episode(i, length_of(i), seed=i), info_of(i))
+    return writer
+
+
+@pytest.fixture
+def finished(tmp_path, cfg):
+    folder = tmp_path / "set"
+    collect(folder, cfg)
+    return finalize(folder)
+
+
+def test_round_trip_keeps_episodes_meta_and_seeded_split(tmp_path, cfg, finished):
+    demos = load_demos(finished, expect={"task": {"name": "cup_placing", "control_period": 0.1},
+                                         "collect": {"obs_signals": ["pos", "torque"]}})
+    assert demos.td.batch_size[0] == sum(length_of(i) for i in range(N_DEMOS)) == demos.meta["n_steps"]
+    for i, ep in enumerate(demos.episodes()):
+        assert (ep == make_episode(i, length_of(i), seed=i)).all()
+    m = demos.meta
+    assert m["rates"] == {"sim_dt": 0.002, "control_period": 0.1}
+    assert [e["attempts"] for e in m["episodes"]] == [info_of(i)["attempts"] for i in range(N_DEMOS)]
+    assert all(e["success"] for e in m["episodes"]) and m["objects"] == [OBJECT]
+    train, test = demos.indices("train"), demos.indices("test")
+    assert len(train) == N_TRAIN == m["n_train"] and sorted(train + test) == list(range(N_DEMOS))
+    flat = demos.split("train")
+    assert flat.batch_size[0] == sum(length_of(i) for i in train)
+    assert set(flat.get(EPISODE).unique().tolist()) == set(train)
+    assert finalize(finished) == finished  # finalizing again is a no-op
+
+    # The split is fixed by the seed: same seed, same split; the seed does change it.
+    again = finalize(collect(tmp_path / "again", cfg).folder)
+    assert load_demos(again).meta["split"] == m["split"]
+    splits = set()
+    for seed in range(1, 4):
+        folder = tmp_path / f"seed{seed}"
+        collect(folder, cfg, seed=seed)
+        splits.add(tuple(load_demos(finalize(folder)).indices("test")))
+    assert len(splits) > 1
+
+
+def test_demo_folder_depends_on_task_collection_and_seed(tmp_path, cfg):
+    base = demo_folder(tmp_path, cfg.task, cfg.collect, cfg.bilateral, seed=0)
+    assert base == demo_folder(str(tmp_path), cfg.task, cfg.collect, cfg.bilateral, seed=0)
+    assert base.parent == tmp_path and base.name.startswith("cup_placing-")
+    other = compose(["task=cup_placing", "collect.n_demos=7", f"collect.n_train={N_TRAIN}"])
+    gains = compose(["task=cup_placing", f"collect.n_demos={N_DEMOS}", f"collect.n_train={N_TRAIN}",
+                     "bilateral.kp=300"])
+    names = {base,
+             demo_folder(tmp_path, other.task, other.collect, other.bilateral, seed=0),
+             demo_folder(tmp_path, gains.task, gains.collect, gains.bilateral, seed=0),
+             demo_folder(tmp_path, cfg.task, cfg.collect, cfg.bilateral, seed=1)}
+    assert len(names) == 4
+
+
+def _set(key, value):
+    def edit(td):
+        td.set(key, value(td))
+        return td
+    return edit
+
+
+BAD_EPISODES = {
+    "dtype": (_set((FOLLOWER, POS), lambda td: td.get((FOLLOWER, POS)).double()), "follower/pos is"),
+    "shape": (_set((LEADER, TORQUE), lambda td: torch.zeros(td.shape[0], 7)), "leader/torque is"),
+    "missing key": (lambda td: td.exclude((NEXT, TRUNCATED)), r"missing \['next/truncated'\]"),
+    "extra key": (_set("reward", lambda td: torch.zeros(td.shape[0], 1)), r"unexpected \['reward'\]"),
+    "episode index": (_set(EPISODE, lambda td: torch.full_like(td.get(EPISODE), 5)), "holds \\[5\\]"),
+    "is_init": (_set(IS_INIT, lambda td: torch.ones_like(td.get(IS_INIT))), "first step only"),
+    "done": (_set((NEXT, DONE), lambda td: torch.zeros_like(td.get((NEXT, DONE)))), "last step only"),
+    "truncated": (_set((NEXT, TRUNCATED), lambda td: td.get(IS_INIT).clone()), "truncated"),
+    "time base": (_set(TIME, lambda td: td.get(TIME) * 0.5), "control_period"),
+    "nan": (_set((LEADER, POS), lambda td: td.get((LEADER, POS)).index_fill(0, torch.tensor([3]), float("nan"))),
+            "non-finite"),
+    "observation": (_set(OBSERVATION, lambda td: torch.cat([td.get((FOLLOWER, POS)), td.get((LEADER, TORQUE))], -1)),
+                    "follower signals"),
+    "2-d batch": (lambda td: td.reshape(2, -1), "batch size"),
+    "objects tensor": (lambda td: td.exclude(OBJECTS).set(OBJECTS, torch.zeros(td.shape[0], 7)), "one \\[7\\] pose"),
+}
+
+
+@pytest.mark.parametrize("name", list(BAD_EPISODES))
+def test_writer_rejects_a_bad_episode_with_a_clear_message(tmp_path, cfg, name):
+    edit, message = BAD_EPISODES[name]
+    writer = EpisodeWriter(tmp_path / "set", meta_of(cfg))
+    with pytest.raises(DatasetError, match=message):
+        writer.write(0, edit(make_episode(0, 20, seed=0)), info_of(0))
+    assert writer.done_indices() == []
+    assert list(writer.episodes_dir.iterdir()) == []  # nothing half-written is left
+
+
+def test_writer_rejects_bad_index_info_duplicates_and_other_objects(tmp_path, cfg):
+    collect(tmp_path / "set", cfg, indices=[0])
+    writer = EpisodeWriter(tmp_path / "set", meta_of(cfg))
+    with pytest.raises(DatasetError, match="already written"):
+        writer.write(0, make_episode(0, 20, seed=0), info_of(0))
+    with pytest.raises(DatasetError, match="outside"):
+        writer.write(N_DEMOS, make_episode(N_DEMOS, 20, seed=0), info_of(0))
+    with pytest.raises(DatasetError, match="'success'"):
+        writer.write(1, make_episode(1, 20, seed=1), {**info_of(1), "success": "yes"})
+    with pytest.raises(DatasetError, match="episode 1 info is not plain JSON"):
+        writer.write(1, make_episode(1, 20, seed=1), {**info_of(1), "grip": np.float32(0.5)})
+    with pytest.raises(DatasetError, match="'attempts'"):
+        writer.write(1, make_episode(1, 20, seed=1), {k: v for k, v in info_of(1).items() if k != "attempts"})
+    with pytest.raises(DatasetError, match="objects/box"):
+        writer.write(1, make_episode(1, 20, seed=1, objects=(OBJECT, "box")), info_of(1))
+    assert writer.done_indices() == [0]
+
+
+def test_resume_with_other_metadata_and_early_finalize_are_rejected(tmp_path, cfg):
+    folder = tmp_path / "set"
+    collect(folder, cfg, indices=[0, 2])
+    with pytest.raises(DatasetError, match=r"differs at \['seed'\]"):
+        EpisodeWriter(folder, meta_of(cfg, seed=1))
+    with EpisodeWriter(folder, meta_of(cfg)) as writer:  # the refused writer released the folder
+        assert writer.done_indices() == [0, 2]
+    with pytest.raises(DatasetError, match="closed"):
+        writer.write(1, make_episode(1, 20, seed=1), info_of(1))
+    with pytest.raises(DatasetError, match=r"2 of 6 episodes finished, missing \[1, 3, 4, 5\]"):
+        finalize(folder)
+    with pytest.raises(DatasetError, match="not finalized"):
+        load_demos(folder)
+    with pytest.raises(DatasetError, match="no demonstration set"):
+        load_demos(tmp_path / "nothing")
+    with pytest.raises(DatasetError, match="n_train"):
+        EpisodeWriter(tmp_path / "bad", {**meta_of(cfg), "collect": {**meta_of(cfg)["collect"], "n_train": 9}})
+
+
+def _tensor_file(folder: Path, rel="follower/pos.memmap") -> Path:
+    path = folder / "data" / rel
+    assert path.is_file()
+    return path
+
+
+def test_load_rejects_truncated_corrupt_and_missing_files(finished):
+    path = _tensor_file(finished)
+    original = path.read_bytes()
+    path.write_bytes(original[: len(original) // 2])
+    with pytest.raises(DatasetError, match=f"file {path} has .* bytes.*truncated"):
+        load_demos(finished)
+    flipped = bytearray(original)
+    flipped[100] ^= 0xFF
+    path.write_bytes(bytes(flipped))
+    with pytest.raises(DatasetError, match=f"file {path} is corrupt"):
+        load_demos(finished)
+    path.unlink()
+    with pytest.raises(DatasetError, match=f"missing file {path}"):
+        load_demos(finished)
+
+
+def _edit_meta(folder: Path, edit) -> None:
+    meta = json.loads((folder / "meta.json").read_text())
+    edit(meta)
+    (folder / "meta.json").write_text(json.dumps(meta))
+
+
+def test_load_rejects_mismatched_metadata(finished, cfg):
+    load_demos(finished, expect={"task": cfg.task, "collect": cfg.collect, "bilateral": cfg.bilateral})
+    other = compose(["task=cup_placing", "task.max_duration=20"])
+    with pytest.raises(DatasetError, match="'task.max_duration' is 16.0, expected 20"):
+        load_demos(finished, expect={"task": other.task})
+    with pytest.raises(DatasetError, match="'task.name' is 'cup_placing', expected 'case_loading'"):
+        load_demos(finished, expect={"task": {"name": "case_loading"}})
+    with pytest.raises(DatasetError, match="'task.control_period' is 0.1, expected 0.025"):
+        load_demos(finished, expect={"task": {"control_period": 0.025}})
+    with pytest.raises(DatasetError, match="collect.obs_signals"):
+        load_demos(finished, expect={"collect": {"obs_signals": ["pos", "vel"]}})
+    _edit_meta(finished, lambda m: m["episodes"][2].update(length=m["episodes"][2]["length"] + 1))
+    with pytest.raises(DatasetError, match="episode lengths sum to"):
+        load_demos(finished)
+    _edit_meta(finished, lambda m: m["episodes"][2].update(length=m["episodes"][2]["length"] - 1))
+    load_demos(finished)
+    _edit_meta(finished, lambda m: m.update(objects=["box"]))
+    with pytest.raises(DatasetError, match=r"missing \['objects/box'\], unexpected \['objects/cup'\]"):
+        load_demos(finished)
+    _edit_meta(finished, lambda m: m.update(schema_version=99))
+    with pytest.raises(DatasetError, match="schema version 99"):
+        load_demos(finished)
+    (finished / "meta.json").write_text("{not json")
+    with pytest.raises(DatasetError, match="meta.json"):
+        load_demos(finished)
+
+
+def test_replay_buffer_slices_never_cross_episodes(finished, tmp_path):
+    demos = load_demos(finished)
+    torch.manual_seed(0)
+    slice_len, batch = 12, 8
+    rb = make_replay_buffer(demos.td, slice_len, batch, scratch_dir=tmp_path / "rb")
+    starts = {e["index"]: e["start"] for e in demos.meta["episodes"]}
+    seen = set()
+    for _ in range(30):
+        sample = rb.sample().reshape(batch, slice_len)
+        for row in sample:
+            ep = row.get(EPISODE)
+            assert (ep == ep[0]).all(), "a slice crossed an episode boundary"
+            k0 = int(torch.round(row.get(TIME)[0, 0] / 0.1))
+            source = demos.td[starts[int(ep[0])] + k0: starts[int(ep[0])] + k0 + slice_len]
+            assert torch.equal(row.get(OBSERVATION), source.get(OBSERVATION))  # consecutive steps, as stored
+            assert row.get(IS_INIT)[0] and not row.get(IS_INIT)[1:].any()  # a slice starts a trajectory
+            seen.add(int(ep[0]))
+    assert seen == set(range(N_DEMOS))
+
+
+def test_robomimic_export_layout_read_by_h5py(finished, tmp_path):
+    demos = load_demos(finished)
+    path = export_robomimic(demos, tmp_path / "demos.hdf5")
+    assert not list(tmp_path.glob(".demos.hdf5.*"))
+    with h5py.File(path, "r") as f:
+        data = f["data"]
+        assert sorted(data.keys()) == sorted(f"demo_{i}" for i in range(N_DEMOS))
+        env_args = json.loads(data.attrs["env_args"])
+        assert env_args["env_name"] == "CupPlacing" and env_args["ssm_imitation"]["task"]["name"] == "cup_placing"
+        assert data.attrs["total"] == demos.meta["n_steps"]
+        for i, ep in enumerate(demos.episodes()):
+            g = data[f"demo_{i}"]
+            assert g.attrs["num_samples"] == ep.shape[0] == g["actions"].shape[0]
+            assert sorted(g["obs"].keys()) == ["cup_pose", "follower_pos", "follower_torque", "follower_vel",
+                                               "observation"]
+            np.testing.assert_array_equal(g["obs/follower_torque"][:], ep.get((FOLLOWER, TORQUE)).numpy())
+            np.testing.assert_array_equal(g["actions"][:, :8], ep.get((LEADER, POS)).numpy())
+            np.testing.assert_array_equal(g["actions"][:, 8:], ep.get((LEADER, TORQUE)).numpy())
+            assert g["dones"][-1] == 1 and g["dones"][:-1].sum() == 0 and g["rewards"][-1] == 1.0
+        assert sorted(f["mask/train"][:].astype(str)) == sorted(f"demo_{i}" for i in demos.indices("train"))
+        assert sorted(f["mask/valid"][:].astype(str)) == sorted(f"demo_{i}" for i in demos.indices("test"))
+    shifted = export_main([str(finished), str(tmp_path / "h1.hdf5"), "--horizon", "1"])
+    with h5py.File(shifted, "r") as f:
+        ep = demos.episodes()[0]
+        assert f["data/demo_0"].attrs["num_samples"] == ep.shape[0] - 1
+        np.testing.assert_array_equal(f["data/demo_0/actions"][:, :8], ep.get((LEADER, POS))[1:].numpy())
+        np.testing.assert_array_equal(f["data/demo_0/obs/follower_pos"][:], ep.get((FOLLOWER, POS))[:-1].numpy())
+
+
+CHILD = """
+import json, os, sys, time
+sys.path.insert(0, {tests!r})
+from test_dataset import collect
+meta = json.loads({meta!r})
+real_replace = os.replace
+def replace(src, dst):
+    if os.path.isdir(src) and os.path.basename(dst) == "{block:06d}":  # episode folder about to appear
+        open({marker!r}, "w").close()
+        time.sleep(600)
+    real_replace(src, dst)
+os.replace = replace
+collect({folder!r}, meta)
+"""
+
+
+def test_kill_mid_write_keeps_finished_episodes_and_resumes(tmp_path, cfg):
+    folder, marker, block = tmp_path / "set", tmp_path / "blocked", 3
+    script = CHILD.format(tests=str(Path(__file__).parent), block=block, marker=str(marker), folder=str(folder),
+                          meta=json.dumps(meta_of(cfg)))
+    child = subprocess.Popen([sys.executable, "-c", script], stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 120
+        while not marker.exists():
+            assert child.poll() is None, child.stderr.read().decode()
+            assert time.monotonic() < deadline, "the writer never reached episode 3"
+            time.sleep(0.05)
+        # Episode 3 is fully written in its temporary, not yet renamed: nothing half is visible.
+        names = [p.name for p in (folder / "episodes").iterdir()]
+        assert sorted(n for n in names if not n.startswith(".")) == ["000000", "000001", "000002"]
+        assert any(n.startswith(".000003.") for n in names)
+        # A second writer waits while the child holds the folder, and gets it when the child is killed.
+        killer = threading.Timer(0.5, os.kill, (child.pid, signal.SIGKILL))
+        killer.start()
+        with EpisodeWriter(folder, meta_of(cfg)) as writer:  # resume: removes the dead writer's temporary
+            assert child.wait(10) == -signal.SIGKILL  # the lock came free because the writer died
+            done = writer.done_indices()
+            assert done == [0, 1, 2]
+            assert sorted(p.name for p in writer.episodes_dir.iterdir()) == ["000000", "000001", "000002"]
+            for i in done:
+                assert (TensorDict.load_memmap(writer.episodes_dir / f"{i:06d}") == make_episode(i, length_of(i), i)).all()
+            with pytest.raises(DatasetError, match="already held by this process"):
+                EpisodeWriter(folder, meta_of(cfg))
+    finally:
+        child.kill()
+        child.wait()
+    collect(folder, cfg, indices=[i for i in range(N_DEMOS) if i not in done])
+    resumed = load_demos(finalize(folder))
+
+    reference = load_demos(finalize(collect(tmp_path / "straight", cfg).folder))
+    assert (resumed.td == reference.td).all()
+    assert {k: v for k, v in resumed.meta.items() if k != "files"} == \
+        {k: v for k, v in reference.meta.items() if k != "files"}
+
+
+def test_interrupted_write_leaves_nothing_behind(tmp_path, cfg, monkeypatch):
+    writer = EpisodeWriter(tmp_path / "set", meta_of(cfg))
+
+    def interrupt(src, dst):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(os, "replace", interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        writer.write(0, make_episode(0, 20, seed=0), info_of(0))
+    monkeypatch.undo()
+    assert list(writer.episodes_dir.iterdir()) == [] and writer.done_indices() == []
+    assert not is_finalized(writer.folder)
+
+
+def test_finalize_replaces_what_a_killed_finalize_left(tmp_path, cfg):
+    folder = tmp_path / "set"
+    collect(folder, cfg)
+    (folder / "data").mkdir()
+    (folder / "data" / "episode.memmap").write_bytes(b"left by a finalize killed before meta.json")
+    demos = load_demos(finalize(folder))
+    assert demos.td.batch_size[0] == sum(length_of(i) for i in range(N_DEMOS))
+
+
+def test_atomic_json_and_stale_temporaries(tmp_path):
+    path = atomic_write_json(tmp_path / "x.json", {"b": 1, "a": [1.5]})
+    assert json.loads(path.read_text()) == {"a": [1.5], "b": 1}
+    with pytest.raises(ValueError):
+        atomic_write_json(path, {"a": float("nan")})
+    assert json.loads(path.read_text()) == {"a": [1.5], "b": 1}  # a failed write keeps the old file
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    stale = tmp_path / f".x.json.{int(dead.stdout)}.abcd.tmp"
+    stale.write_text("half")
+    live = tmp_sibling(tmp_path / "y.json")
+    live.write_text("in progress")
+    assert remove_stale_tmp(tmp_path) == [stale]
+    assert live.exists() and path.exists()
+
+
+def test_seeds_are_stable_across_processes_and_distinct_per_path():
+    here = [derive_seed(7, "collect", 3, 0), derive_seed(7, "split")]
+    code = ("from ssm_imitation.seeding import derive_seed; "
+            "print(derive_seed(7, 'collect', 3, 0), derive_seed(7, 'split'))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env={**os.environ, "PYTHONHASHSEED": "123"}).stdout.split()
+    assert [int(x) for x in out] == here
+    seeds = {derive_seed(7, "collect", i, a) for i in range(20) for a in range(3)}
+    seeds |= {derive_seed(s, "collect", 0, 0) for s in range(8, 20)} | {derive_seed(7, "train")}
+    assert len(seeds) == 60 + 12 + 1 and all(0 <= s < 2**63 for s in seeds)
+    assert np.array_equal(numpy_rng(7, "split").permutation(24), numpy_rng(7, "split").permutation(24))
+    with pytest.raises(TypeError):
+        derive_seed(7, 1.5)

@@ -1,0 +1,369 @@
+"""Closed-loop evaluation: metrics, low-pass filter, outputs, and rollouts in the task envs."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+from functools import partial
+
+import numpy as np
+import pytest
+import torch
+from hydra.utils import instantiate
+from omegaconf import DictConfig
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModuleBase
+from torchrl.envs import SerialEnv
+
+from ssm_imitation.config import compose
+from ssm_imitation.evaluate.lpf import LowPassFilter
+from ssm_imitation.evaluate.metrics import (
+    FAILURE_KINDS,
+    UpDownAxis,
+    failure_tally,
+    high_frequency_share,
+    mean_squared_jerk,
+    tracking_error,
+    trajectory_error,
+    wilson_interval,
+)
+from ssm_imitation.evaluate.online import (
+    evaluate_online,
+    execution_period,
+    make_actor,
+    make_eval_env,
+    make_policy_env,
+    run_trials,
+    trial_seeds,
+    with_policy_transforms,
+)
+from ssm_imitation.evaluate.online_report import details_table, success_table, write_records
+from ssm_imitation.keys import ACTION, FOLLOWER, IS_INIT, LEADER, LPF_STATE, NEXT, POS, TORQUE
+
+# ---------------------------------------------------------------- metrics
+
+
+def test_wilson_interval_matches_hand_computed_values():
+    lo, hi = wilson_interval(16, 20)
+    assert lo == pytest.approx(0.5840, abs=1e-4) and hi == pytest.approx(0.9193, abs=1e-4)
+    assert wilson_interval(0, 20)[0] == pytest.approx(0.0, abs=1e-12) and wilson_interval(0, 20)[1] == pytest.approx(0.1611, abs=1e-4)
+    assert wilson_interval(20, 20)[1] == pytest.approx(1.0, abs=1e-12) and wilson_interval(20, 20)[0] == pytest.approx(0.8389, abs=1e-4)
+    # a wider confidence gives a wider interval
+    assert wilson_interval(16, 20, 0.99)[0] < lo
+    with pytest.raises(ValueError, match="successes"):
+        wilson_interval(21, 20)
+    with pytest.raises(ValueError, match="trials > 0"):
+        wilson_interval(0, 0)
+
+
+def test_failure_tally_counts_every_kind_and_rejects_unknown():
+    tally = failure_tally([None, "dropped", "timeout", "dropped", None])
+    assert list(tally) == list(FAILURE_KINDS)
+    assert tally["dropped"] == 2 and tally["timeout"] == 1 and sum(tally.values()) == 3
+    with pytest.raises(ValueError, match="unknown failure kind 'exploded'"):
+        failure_tally(["exploded"])
+
+
+def test_jerk_and_high_frequency_share_separate_smooth_from_vibrating():
+    dt = 0.1
+    t = np.arange(200) * dt
+    cubic = (t**3)[:, None]
+    assert mean_squared_jerk(cubic, dt) == pytest.approx(36.0, rel=1e-6)  # d3/dt3 t^3 = 6
+    slow = 0.3 * np.sin(2 * np.pi * 0.3 * t)
+    vib = 0.3 * np.sin(2 * np.pi * 3.0 * t)
+    assert high_frequency_share(slow[:, None], dt, 2.0) < 1e-3
+    assert high_frequency_share((slow + vib)[:, None], dt, 2.0) == pytest.approx(0.5, abs=0.02)
+    # a linear ramp or a still arm has no power to share
+    assert high_frequency_share(np.stack([t, np.ones_like(t)], 1), dt, 2.0) == 0.0
+    with pytest.raises(ValueError, match="Nyquist"):
+        high_frequency_share(slow[:, None], dt, 6.0)
+    with pytest.raises(ValueError, match="non-finite"):
+        mean_squared_jerk(np.full((10, 2), np.nan), dt)
+
+
+def test_tracking_and_trajectory_errors_use_arm_joints():
+    ref = np.zeros((10, 8))
+    fol = np.zeros((10, 8))
+    fol[:, 7] = 1.0  # gripper off: ignored
+    fol[:, 0] = 0.07
+    assert tracking_error(ref, fol) == pytest.approx(math.sqrt(0.07**2 / 7))
+    near, far = np.zeros((12, 8)), np.ones((8, 8))
+    assert trajectory_error(fol, [far, near]) == pytest.approx(math.sqrt(0.07**2 / 7))
+    with pytest.raises(ValueError, match="no demonstrations"):
+        trajectory_error(fol, [])
+
+
+def _up_down(n_cycles: int, hold_s: float, dt: float = 0.1, drift: float = 0.0) -> np.ndarray:
+    """Joint 2 and 4 move together through n raised-cosine cycles of 2 s, then hold."""
+    t = np.arange(int(n_cycles * 2.0 / dt)) * dt
+    p = np.concatenate([0.5 - 0.5 * np.cos(np.pi * t), drift * np.arange(int(hold_s / dt)) * dt])
+    q = np.zeros((len(p), 8))
+    q[:, 1], q[:, 3] = 0.4 * p, -0.6 * p
+    return q
+
+
+def test_up_down_axis_counts_cycles_and_detects_the_stop():
+    axis = UpDownAxis.from_demos([_up_down(2, 3.0), _up_down(2, 2.5)])
+    dt = 0.1
+    assert axis.cycles(_up_down(2, 3.0)) == 2
+    assert axis.stops_after(_up_down(2, 3.0), dt)
+    assert axis.cycles(_up_down(3, 1.5)) == 3 and not axis.stops_after(_up_down(3, 1.5), dt)
+    assert not axis.stops_after(_up_down(2, 3.0, drift=0.2), dt)  # creeps away instead of stopping
+    assert not axis.stops_after(_up_down(1, 5.0), dt)
+    with pytest.raises(ValueError, match="do not move"):
+        UpDownAxis.from_demos([np.zeros((30, 8))])
+
+
+# ---------------------------------------------------------------- low-pass filter
+
+
+def _filter_steps(lpf: LowPassFilter, inputs: torch.Tensor, init: torch.Tensor) -> torch.Tensor:
+    """Run the filter over inputs [T, B, 16] with is_init [T, B] as a rollout would (step_mdp)."""
+    state, out = None, []
+    for u, i in zip(inputs, init):
+        td = TensorDict({ACTION: u.clone(), IS_INIT: i[:, None]}, batch_size=[u.shape[0]])
+        if state is not None:
+            td.set(LPF_STATE, state)
+        lpf(td)
+        out.append(td[ACTION])
+        state = td[NEXT, LPF_STATE]
+    return torch.stack(out)
+
+
+@pytest.mark.parametrize("period", [0.1, 0.025])
+def test_lpf_step_response_is_exact_for_the_period(period):
+    tau = 0.3
+    n = int(round(1.2 / period))
+    u = torch.ones(n + 1, 1, 16, dtype=torch.float64)
+    u[0] = 0.0  # at rest, then a unit step
+    init = torch.zeros(n + 1, 1, dtype=torch.bool)
+    init[0] = True
+    y = _filter_steps(LowPassFilter(tau, period), u, init)[:, 0, 0]
+    t = torch.arange(n + 1, dtype=torch.float64) * period
+    torch.testing.assert_close(y, 1.0 - torch.exp(-t / tau), rtol=0, atol=1e-12)
+    k = int(round(tau / period))
+    assert y[k].item() == pytest.approx(1 - math.exp(-1), abs=1e-12)  # 63.2 % after one time constant
+
+
+def test_lpf_resets_only_the_trial_that_starts():
+    lpf = LowPassFilter(0.3, 0.1)
+    u = torch.ones(6, 2, 16)
+    u[3, 1] = 5.0
+    init = torch.zeros(6, 2, dtype=torch.bool)
+    init[0] = True
+    init[3, 1] = True  # trial 1 starts anew at step 3: its output jumps to its input at once
+    y = _filter_steps(lpf, u, init)
+    torch.testing.assert_close(y[:, 0], torch.ones(6, 16))  # trial 0 is untouched
+    torch.testing.assert_close(y[3, 1], torch.full((16,), 5.0))
+    a = math.exp(-1 / 3)
+    torch.testing.assert_close(y[4, 1], torch.full((16,), 5 * a + (1 - a)))
+    with pytest.raises(ValueError, match="tau_s > 0"):
+        LowPassFilter(0.0, 0.1)
+
+
+# ---------------------------------------------------------------- outputs
+
+
+def test_success_table_has_the_paper_layout():
+    rows = [
+        {"label": "Mamba (w=20)", "task": "cup_placing", "successes": 20, "trials": 20},
+        {"label": "Mamba (w=20)", "task": "case_loading", "successes": 18, "trials": 20},
+        {"label": "Transformer (w=T)", "task": "cup_placing", "successes": 16, "trials": 20},
+    ]
+    text = success_table(rows).splitlines()
+    assert text[0] == "| Model | cup_placing | case_loading |"
+    assert text[2] == "| Mamba (w=20) | 20/20 | 18/20 |"
+    assert text[3] == "| Transformer (w=T) | 16/20 | - |"
+    with pytest.raises(ValueError, match="two rows"):
+        success_table(rows + [rows[0]])
+
+
+def test_records_round_trip_and_details_table(tmp_path):
+    recs = [{"trial": 0, "seed": 11, "success": True, "failure_kind": None, "tracking_rms": 0.01},
+            {"trial": 1, "seed": 12, "success": False, "failure_kind": "dropped", "tracking_rms": 0.02}]
+    csv_path, json_path = write_records(tmp_path, recs)
+    assert json.loads(json_path.read_text()) == recs
+    lines = csv_path.read_text().splitlines()
+    assert lines[0] == "trial,seed,success,failure_kind,tracking_rms" and lines[2] == "1,12,False,dropped,0.02"
+    with pytest.raises(ValueError, match="differ"):
+        write_records(tmp_path, recs + [{"trial": 2}])
+    summary = {"successes": 1, "trials": 2, "success_ci95": wilson_interval(1, 2),
+               "failures": failure_tally([None, "dropped"]), "tracking_rms": 0.015}
+    table = details_table(summary)
+    assert "1/2 (95% Wilson 0.09-0.91)" in table and "dropped 1" in table and "0.015" in table
+
+
+# ---------------------------------------------------------------- rollouts in the task env
+
+
+
+class Constant(TensorDictModuleBase):
+    """Outputs the same leader reference every period."""
+
+    in_keys = [IS_INIT]
+    out_keys = [ACTION]
+
+    def __init__(self, action: torch.Tensor):
+        super().__init__()
+        self.action = action
+
+    def forward(self, td):
+        td.set(ACTION, self.action.expand(*td.batch_size, 16).clone())
+        return td
+
+
+class ReplayLeader(TensorDictModuleBase):
+    """Replays a demonstration's leader stream: at step k it commands leader[k + 1] (horizon 1)."""
+
+    in_keys = [IS_INIT]
+    out_keys = [ACTION]
+
+    def __init__(self, demo):
+        super().__init__()
+        self.stream = torch.cat([demo[(LEADER, POS)], demo[(LEADER, TORQUE)]], -1)
+        self.k = 0
+
+    def forward(self, td):
+        if td[IS_INIT].all():
+            self.k = 0
+        self.k += 1
+        td.set(ACTION, self.stream[min(self.k, len(self.stream) - 1)].clone())
+        return td
+
+
+def _cfg(*over: str) -> DictConfig:
+    return compose(["+model=mamba", "task=cup_placing", "evaluate.trials=1", *over])
+
+
+def _home_action(cfg) -> torch.Tensor:
+    """The follower's angles right after a reset, as a leader command with zero torque."""
+    env = make_policy_env(cfg, 0.1)
+    try:
+        q0 = env.reset()[FOLLOWER, POS]
+    finally:
+        env.close()
+    return torch.cat([q0, torch.zeros_like(q0)])
+
+
+@pytest.fixture(scope="module")
+def home() -> torch.Tensor:
+    return _home_action(_cfg())
+
+
+def test_constant_policy_holds_still_and_times_out(home):
+    cfg = _cfg("task.max_duration=2.0")
+    actor = make_actor(Constant(home), None, 0.1)
+    env = make_eval_env(cfg, actor, 0.1)
+    try:
+        (trial,) = run_trials(env, actor, trial_seeds(cfg), max_steps=100)
+    finally:
+        env.close()
+    assert len(trial.reference) == 20  # the env truncates at task.max_duration
+    assert trial.success is False and trial.failure_kind == "timeout"
+    drift = np.abs(trial.follower - home[:8].numpy()).max()
+    assert drift < 0.01, f"a constant command should hold the arm still, it moved {drift:.4f} rad"
+
+
+def test_quarter_period_runs_the_model_four_times_as_often(home):
+    calls, sim_time = {}, {}
+    for period in (0.1, 0.025):
+        cfg = _cfg("task.max_duration=1.0", f"evaluate.control_period={period}")
+        actor = make_actor(Constant(home), 0.3, execution_period(cfg))
+        env = make_eval_env(cfg, actor, execution_period(cfg))
+        try:
+            (trial,) = run_trials(env, actor, trial_seeds(cfg), max_steps=1000)
+            sim_time[period] = env.base_env.task_env.cur_time
+        finally:
+            env.close()
+        calls[period] = actor.calls
+        assert len(trial.reference) == actor.calls
+    assert calls == {0.1: 10, 0.025: 40}
+    assert sim_time[0.1] == pytest.approx(1.0) and sim_time[0.025] == pytest.approx(1.0)
+
+
+def _small_mamba(home: torch.Tensor):
+    """An untrained Mamba commanding angles within ~0.2 rad of the home pose (it moves the arm)."""
+    torch.manual_seed(3)
+    model = instantiate(_cfg().model).eval()
+    std = torch.cat([torch.full((8,), 0.2), torch.full((8,), 0.05)])
+    obs_std = torch.cat([torch.full((8,), 0.02), torch.full((8,), 0.1)])  # sensitive to the follower
+    model.set_normalization(home, obs_std, home, std)
+    return model
+
+
+def test_batched_trials_keep_their_states_apart(home):
+    """Two trials side by side whose followers respond differently (different position gains)
+    give exactly what each gives alone: no state crosses between batch elements."""
+    # ideal sensors: with 1.5 mrad encoder counts a 1e-8 float difference between batched and
+    # single matrix products may flip a count, which the closed loop then amplifies
+    ideal = ("task.max_duration=1.5", "bilateral.encoder_counts=0", "bilateral.torque_quantisation=false")
+    cfgs = [_cfg(*ideal), _cfg(*ideal, "bilateral.kp=100.0")]
+    seeds = [11, 12]
+    model = _small_mamba(home)
+    alone = []
+    for cfg, seed in zip(cfgs, seeds):
+        actor = make_actor(model, None, 0.1)
+        env = with_policy_transforms(make_policy_env(cfg, 0.1), actor)
+        try:
+            alone += run_trials(env, actor, [seed], max_steps=100)
+        finally:
+            env.close()
+    actor = make_actor(model, None, 0.1)
+    env = with_policy_transforms(SerialEnv(2, [partial(make_policy_env, c, 0.1) for c in cfgs]), actor)
+    try:
+        together = run_trials(env, actor, seeds, max_steps=100)
+    finally:
+        env.close()
+    # the two trials really differ, so mixed states would show
+    assert np.abs(alone[0].reference - alone[1].reference).max() > 1e-2
+    for a, b in zip(alone, together):
+        assert a.seed == b.seed
+        np.testing.assert_allclose(b.reference, a.reference, atol=1e-5)
+        np.testing.assert_allclose(b.follower, a.follower, atol=1e-5)
+
+
+def test_replaying_a_demonstration_succeeds_on_its_seed():
+    """Teleoperate one cup-placing demonstration, then let a policy command its recorded leader
+    stream in closed loop on the same seed: the trial must succeed (and it ends at the success,
+    before the demonstration's settling tail)."""
+    from ssm_imitation.collect import Teleoperation
+
+    cfg = _cfg()
+    demo, info = Teleoperation(cfg).demo(0)
+    actor = make_actor(ReplayLeader(demo), None, 0.1)
+    env = make_eval_env(cfg, actor, 0.1)
+    try:
+        (trial,) = run_trials(env, actor, [info["seed"]], max_steps=int(cfg.task.max_steps))
+    finally:
+        env.close()
+    assert trial.success, f"replaying demo (seed {info['seed']}) failed: {trial.failure_kind}"
+    assert len(trial.reference) < demo.batch_size[0]
+    # the follower retraces the demonstration (hold reference: within a few centiradians)
+    err = np.abs(trial.follower - demo[(FOLLOWER, POS)][1 : len(trial.follower) + 1].numpy()).max(0)
+    assert err[:7].max() < 0.05, f"the arm left the demonstrated path by {err[:7].max():.3f} rad"
+
+
+def test_stage_writes_table_records_and_figure(tmp_path, home):
+    """The app's stage on up_down_twice (no success criterion) with a held pose, 3 trials in
+    batches of 2: per-trial records in seed order, demo-based metrics, table and figure; trial
+    seeds that collide with demonstration seeds are refused."""
+    from synthetic_demos import write_synthetic_demos
+
+    cfg = _cfg("task=up_down_twice", "task.max_duration=1.0", "evaluate.trials=3", "evaluate.batch=2",
+               "evaluate.lpf_tau=0.3", f"data.root={tmp_path / 'demos'}", "collect.n_demos=3", "collect.n_train=2")
+    demos = write_synthetic_demos(cfg, [30, 30, 30])
+    summary = evaluate_online(cfg, Constant(home), tmp_path / "run")  # finds the demos under data.root
+    out = tmp_path / "run" / "online"
+    records = json.loads((out / "trials.json").read_text())
+    assert [r["seed"] for r in records] == trial_seeds(cfg) and [r["steps"] for r in records] == [10] * 3
+    assert summary["successes"] is None and summary["label"] == "Constant (w=20, LPF 0.3 s)"
+    assert all(r["cycles"] == 0 and r["stops_after_two"] is False for r in records)  # it never moved
+    assert summary["trajectory_rms"] > 0.05 and summary["demo_hf_share_reference"] < 0.01
+    assert "| Constant (w=20, LPF 0.3 s) | -/3 |" in (out / "table.md").read_text()
+    assert (out / "reference_vs_follower.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert json.loads((out / "summary.json").read_text())["trials"] == 3
+
+    clash = [{**e, "seed": trial_seeds(cfg)[1]} for e in demos.meta["episodes"]]
+    with pytest.raises(ValueError, match="are demonstration seeds"):
+        evaluate_online(cfg, Constant(home), tmp_path / "run2", demos=replace(demos, meta={**demos.meta, "episodes": clash}))

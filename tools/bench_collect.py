@@ -1,0 +1,92 @@
+"""Collection speed: real-time factor (simulated s per wall s) of teleoperated demos on one core.
+
+    python tools/bench_collect.py [--tasks cup_placing case_loading] [--trials 2]
+
+For each task, in the same process, on one CPU core (sched_setaffinity, one thread):
+  teleop     a full collection trial: operator + leader + four-channel bilateral + follower and
+             scene at 2 ms, recording every control period (what `collect` runs per attempt,
+             including the operator's IK)
+  follower   the same env stepped for the same simulated time with a held PolicyReference
+             (follower + scene + controller, no leader, no operator): the reference run
+  mj_step    bare mj_step of the env's model and the leader's model (the physics floor)
+and prints their real-time factors side by side with the ratios. Target: teleop >= 10x.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
+os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+
+import time  # noqa: E402
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def _one_core() -> int:
+    core = sorted(os.sched_getaffinity(0))[-1]
+    os.sched_setaffinity(0, {core})
+    import torch
+
+    torch.set_num_threads(1)
+    return core
+
+
+def bench(task: str, trials: int) -> dict:
+    from ssm_imitation.collect import Teleoperation
+    from ssm_imitation.config import compose
+    from ssm_imitation.control.reference import PolicyReference
+    from ssm_imitation.seeding import derive_seed
+
+    cfg = compose([f"task={task}", "data.root=/tmp/ssm_imitation_bench"])
+    session = Teleoperation(cfg)
+    session.run(0, derive_seed(0, "bench", 0))  # warm-up (numba caches, first allocations)
+    sim = wall = 0.0
+    for k in range(trials):
+        t0 = time.perf_counter()
+        at = session.run(k, derive_seed(0, "bench", k + 1))
+        wall += time.perf_counter() - t0
+        sim += (at.td.batch_size[0] - 1) * session.period
+    env = session.env
+    env.reset(seed=0)
+    env.robots[0].composite_controller.set_reference(PolicyReference("hold"))
+    steps = int(round(sim / trials / session.period))
+    action = np.zeros(16)
+    t0 = time.perf_counter()
+    for _ in range(min(steps, session.max_steps)):
+        env.step(action)
+    follower_wall = time.perf_counter() - t0
+    follower_sim = min(steps, session.max_steps) * session.period
+    model, data = env.sim.model._model, env.sim.data._data
+    leader = session.leader
+    n = 2500
+    t0 = time.perf_counter()
+    for _ in range(n):
+        mujoco.mj_step(model, data)
+        mujoco.mj_step(leader.model, leader.data)
+    step_rtf = n * model.opt.timestep / (time.perf_counter() - t0)
+    return {"task": task, "sim_s": sim, "teleop": sim / wall, "follower": follower_sim / follower_wall, "mj_step": step_rtf}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--tasks", nargs="+", default=["up_down_repetitive", "up_down_twice", "cup_placing", "case_loading"])
+    p.add_argument("--trials", type=int, default=2, help="measured trials per task (after one warm-up)")
+    args = p.parse_args()
+    core = _one_core()
+    rows = [bench(t, args.trials) for t in args.tasks]
+    print(f"real-time factor (simulated s / wall s), one core (cpu {core}), two arms at 2 ms")
+    print(f"{'task':20s} {'sim s':>7s} {'teleop':>8s} {'follower':>9s} {'mj_step':>8s} {'teleop/follower':>16s} {'teleop/mj_step':>15s}")
+    for r in rows:
+        print(f"{r['task']:20s} {r['sim_s']:7.1f} {r['teleop']:7.1f}x {r['follower']:8.1f}x {r['mj_step']:7.1f}x "
+              f"{r['teleop'] / r['follower']:16.2f} {r['teleop'] / r['mj_step']:15.2f}")
+    worst = min(r["teleop"] for r in rows)
+    print(f"slowest teleop: {worst:.1f}x real time (target >= 10x): {'ok' if worst >= 10 else 'BELOW TARGET'}")
+
+
+if __name__ == "__main__":
+    main()

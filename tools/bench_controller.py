@@ -1,0 +1,124 @@
+"""Cost of the BILATERAL controller: one control period (100 ms = 50 substeps of 2 ms) against 50 raw
+`mujoco.mj_step` calls on the same compiled model, in the same process.
+
+    python tools/bench_controller.py [--periods 200] [--repeats 5]
+
+Rows (per control period; median over `repeats` interleaved rounds, ratio per round):
+  raw mj_step x50            the follower's compiled model alone (reference)
+  teleop control period      50 x (step1, robot.control [law + operator + leader step], step2): the
+                             path robosuite's env.step runs per substep, without its observables
+  policy control period      same with a PolicyReference (no leader arm)
+  teleop env.step            robosuite's whole env.step (Lift): adds robosuite's per-substep
+                             observable updates and the reward
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import mujoco
+import numpy as np
+
+import ssm_imitation.robot  # noqa: F401  registers CraneX7 and BILATERAL
+from ssm_imitation.control import LeaderReference, PolicyReference
+from ssm_imitation.robot import LeaderArm
+
+PERIOD = 0.1  # s
+SUBSTEPS = 50
+
+
+class SineOperator:
+    """Joint impedance (5 N*m/rad, 0.5 N*m*s/rad) toward a 0.25 Hz, 0.3 rad sine on axes 1, 2, 4:
+    the bench's operator, allocation-free (a few microseconds per call)."""
+
+    def __init__(self, q0):
+        self.q0 = np.array(q0, dtype=float)
+        self.amp = np.zeros_like(self.q0)
+        self.amp[[0, 1, 3]] = 0.3
+        self.target = self.q0.copy()
+        self.tau = np.zeros_like(self.q0)
+        self._d = np.zeros_like(self.q0)
+
+    def torque(self, t, q, qd):
+        np.multiply(self.amp, np.sin(2 * np.pi * 0.25 * t), out=self.target)
+        self.target += self.q0
+        np.subtract(self.target, q, out=self.tau)
+        self.tau *= 5.0
+        np.multiply(qd, 0.5, out=self._d)
+        self.tau -= self._d
+        return self.tau
+
+
+def timed(fn, periods):
+    t0 = time.perf_counter()
+    for _ in range(periods):
+        fn()
+    return (time.perf_counter() - t0) / periods
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--periods", type=int, default=200, help="control periods per timing")
+    ap.add_argument("--repeats", type=int, default=7, help="interleaved timing rounds (median is printed)")
+    args = ap.parse_args()
+
+    import robosuite
+
+    env = robosuite.make(
+        "Lift", robots="CraneX7", has_renderer=False, has_offscreen_renderer=False, use_camera_obs=False,
+        control_freq=1.0 / PERIOD, horizon=10**9, ignore_done=True,
+    )
+    env.reset()
+    sim, robot = env.sim, env.robots[0]
+    model, data = sim.model._model, sim.data._data
+    assert round(env.control_timestep / env.model_timestep) == SUBSTEPS
+    ctrl = robot.composite_controller
+    q0 = data.qpos[ctrl.part.qpos_index].copy()
+    action = np.concatenate([q0, np.zeros(8)])
+
+    raw = mujoco.MjData(model)
+
+    def raw_period():
+        for _ in range(SUBSTEPS):
+            mujoco.mj_step(model, raw)
+
+    def control_period():
+        for i in range(SUBSTEPS):
+            sim.step1()
+            robot.control(action, policy_step=i == 0)
+            sim.step2()
+
+    def env_period():
+        env.step(action)
+
+    teleop = LeaderReference(LeaderArm(like=model), SineOperator(q0))
+    policy = PolicyReference("interpolate")
+    rows = {"raw mj_step x50": [], "teleop control period": [], "policy control period": [], "teleop env.step (robosuite)": []}
+    for ref in (teleop, policy):  # compile / warm up
+        ctrl.set_reference(ref)
+        control_period()
+    # Interleaved rounds: the machine is shared, so each ratio compares timings taken moments apart.
+    for _ in range(args.repeats):
+        # raw steps start from the controlled arm's current state and hold its last torques
+        mujoco.mj_copyData(raw, model, data)
+        rows["raw mj_step x50"].append(timed(raw_period, args.periods))
+        ctrl.set_reference(teleop)
+        rows["teleop control period"].append(timed(control_period, args.periods))
+        rows["teleop env.step (robosuite)"].append(timed(env_period, max(args.periods // 4, 1)))
+        ctrl.set_reference(policy)
+        rows["policy control period"].append(timed(control_period, args.periods))
+    raw_t = np.array(rows["raw mj_step x50"])
+
+    print(f"one control period = {SUBSTEPS} substeps of {model.opt.timestep * 1e3:.1f} ms (Lift, CraneX7, BILATERAL)")
+    print(f"{'':28s}{'ms/period':>11s}{'us/substep':>12s}{'ratio':>8s}   (median of {args.repeats} interleaved rounds)")
+    for name, ts in rows.items():
+        ts = np.array(ts)
+        t = float(np.median(ts))
+        print(f"{name:28s}{t * 1e3:11.3f}{t / SUBSTEPS * 1e6:12.1f}{float(np.median(ts / raw_t)):8.2f}x")
+    ratio = float(np.median(np.array(rows["teleop control period"]) / raw_t))
+    print(f"overhead ratio (teleop control period / raw): {ratio:.2f}x (target <= 3x)")
+
+
+if __name__ == "__main__":
+    main()

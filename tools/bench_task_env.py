@@ -1,0 +1,94 @@
+"""Cost of one task-env control period (TaskEnv.step: BILATERAL controller, contact bookkeeping,
+observables once per period) against references in the same process, per task.
+
+    python tools/bench_task_env.py [--periods 40] [--repeats 3] [--tasks cup_placing case_loading]
+
+Rows (best of `repeats`, per 100 ms control period = 50 substeps):
+  raw mj_step x50         the task's compiled model alone, arm unpowered (reference)
+  robosuite step loop     robosuite's MujocoEnv.step on the same env: observables updated at
+                          every substep (what TaskEnv.step replaces)
+  TaskEnv.step policy     PolicyReference("hold"): the closed-loop evaluation path
+  TaskEnv.step teleop     LeaderReference (bare leader arm, operator holding still): collection
+Real-time factor = 0.1 s / time per period (collection needs >= 10x).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import mujoco
+import numpy as np
+
+from ssm_imitation.config import compose
+from ssm_imitation.control import LeaderReference, PolicyReference
+from ssm_imitation.envs import make_env
+from ssm_imitation.envs.base import TaskEnv
+from ssm_imitation.robot import LeaderArm
+
+
+class StillOperator:
+    """An operator who holds the leader still (zero torque, N*m)."""
+
+    def __init__(self):
+        self.tau = np.zeros(8)
+
+    def torque(self, t, q, qd):
+        return self.tau
+
+
+def best_of(fn, periods, repeats):
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(periods):
+            fn()
+        times.append((time.perf_counter() - t0) / periods)
+    return min(times)
+
+
+def bench(task: str, periods: int, repeats: int) -> list[tuple[str, float]]:
+    cfg = compose([f"task={task}", "task.max_duration=1000"])
+    env = make_env(cfg.task, cfg.bilateral, seed=0)
+    env.reset()
+    model, data = env.sim.model._model, env.sim.data._data
+    ctrl = env.robots[0].composite_controller
+    hold = np.concatenate([ctrl.signals()[("follower", "pos")], np.zeros(8)])
+    substeps = env.substeps(0)
+
+    raw = mujoco.MjData(model)
+    mujoco.mj_copyData(raw, model, data)
+
+    def raw_period():
+        for _ in range(substeps):
+            mujoco.mj_step(model, raw)
+
+    rows = [("raw mj_step x50", best_of(raw_period, periods, repeats))]
+    ctrl.set_reference(PolicyReference("hold"))
+    env.step(hold)  # compile / warm up
+    rows.append(("robosuite step loop", best_of(lambda: super(TaskEnv, env).step(hold), periods, repeats)))
+    rows.append(("TaskEnv.step policy", best_of(lambda: env.step(hold), periods, repeats)))
+    ctrl.set_reference(LeaderReference(LeaderArm(like=model), StillOperator()))
+    env.step(hold)
+    rows.append(("TaskEnv.step teleop", best_of(lambda: env.step(hold), periods, repeats)))
+    return rows
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--periods", type=int, default=40, help="control periods per timing")
+    ap.add_argument("--repeats", type=int, default=3, help="timings per row (best is kept)")
+    ap.add_argument("--tasks", nargs="+", default=["up_down_repetitive", "cup_placing", "case_loading"])
+    args = ap.parse_args()
+    period = 0.1
+    for task in args.tasks:
+        rows = bench(task, args.periods, args.repeats)
+        t_raw = rows[0][1]
+        print(f"\n{task}: one control period = 100 ms = 50 substeps")
+        print(f"{'':24s}{'ms/period':>11s}{'us/substep':>12s}{'vs raw':>8s}{'x real time':>13s}")
+        for name, t in rows:
+            print(f"{name:24s}{t * 1e3:11.3f}{t / 50 * 1e6:12.1f}{t / t_raw:7.2f}x{period / t:12.1f}x")
+
+
+if __name__ == "__main__":
+    main()
