@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import hashlib
 import logging
+import os
+import sys
 from pathlib import Path
 
 import hydra
@@ -20,6 +22,8 @@ from ssm_imitation.config import conf_dir, register_resolvers
 
 register_resolvers()
 log = logging.getLogger("ssm_imitation")
+if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+    os.environ.setdefault("MUJOCO_GL", "egl")  # headless: offscreen rendering (figures, video) through EGL
 
 STAGES = ("collect", "train", "evaluate_offline", "evaluate_online", "report")
 

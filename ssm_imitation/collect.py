@@ -8,7 +8,8 @@ resumed when a run was interrupted (finished episodes are kept, each written ato
 collected. Per demonstration index i, attempt a uses the seed `derive_seed(cfg.seed, "collect", i, a)`
 for both the scene (object placement) and the operator's variation, so the same seeds give the
 same demos whatever the order or interruptions. A failed attempt (env.success() False; for the
-motion-only tasks, a failure kind such as saturation) is not kept: the index is retried with the next attempt's seed, up to `collect.max_attempts`; attempts
+motion-only tasks, which have no success criterion, a failure kind such as saturation) is not
+kept: the index is retried with the next attempt's seed, up to `collect.max_attempts`. Attempts
 and failure kinds are stored in each episode's info (so in meta.json) and summarised in
 `collect_report.json` with the success rate over all attempts.
 
@@ -24,13 +25,14 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-import mujoco
-import numpy as np
-import torch
-from omegaconf import DictConfig
-from tensordict import TensorDict
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless offscreen rendering (pictures); read when mujoco is imported
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+from omegaconf import DictConfig  # noqa: E402
+from tensordict import TensorDict  # noqa: E402
 
-from ssm_imitation.keys import (
+from ssm_imitation.keys import (  # noqa: E402
     DONE,
     EPISODE,
     FOLLOWER,
@@ -44,7 +46,7 @@ from ssm_imitation.keys import (
     TIME,
     TRUNCATED,
 )
-from ssm_imitation.seeding import derive_seed, numpy_rng
+from ssm_imitation.seeding import derive_seed, numpy_rng  # noqa: E402
 
 log = logging.getLogger("ssm_imitation.collect")
 REPORT_JSON = "collect_report.json"
@@ -105,8 +107,8 @@ class Teleoperation:
         self._r_lw = r_lb @ r_fb.T
         self._t_lw = x_lb - self._r_lw @ x_fb
 
-    def run(self, index: int, seed: int, on_period=None) -> Attempt:
-        """One trial of demonstration `index` with `seed`; `on_period(k, operator)` after each period."""
+    def run(self, seed: int, on_period=None) -> Attempt:
+        """One trial with `seed` (scene and operator variation); `on_period(k, operator)` after each period."""
         from ssm_imitation.teleop.operator import Operator
 
         env = self.env
@@ -117,9 +119,12 @@ class Teleoperation:
         operator = Operator(
             self.plan, self.leader.model, numpy_rng(seed, "operator"), settings=self.settings,
             site=SITE, axis_qpos=self._leader_axis_qpos, q0=q0,
-            anchors={k: self._to_leader(v) for k, v in env.anchors().items()}, dt=float(env.sim.model.opt.timestep), force_gain=float(self.cfg.bilateral.kf),
+            anchors={k: self._to_leader(v) for k, v in env.anchors().items()}, dt=SIM_DT,
+            force_gain=float(self.cfg.bilateral.kf),
         )
-        env.robots[0].composite_controller.set_reference(self._reference_cls(self.leader, operator))
+        ctrl = env.robots[0].composite_controller
+        ctrl.set_reference(self._reference_cls(self.leader, operator))
+        ctrl.sync()  # the new law starts at the reset state: signals valid at t = 0
         n = self.max_steps + 1
         rec = {(side, s): np.zeros((n, N_AXES), np.float32) for side in (FOLLOWER, LEADER) for s in SIGNALS}
         poses0 = env.object_poses()
@@ -178,7 +183,7 @@ class Teleoperation:
         failed = []
         for a in range(max_attempts):
             seed = derive_seed(int(self.cfg.seed), "collect", index, a)
-            at = self.run(index, seed)
+            at = self.run(seed)
             if at.success:
                 at.td.set(EPISODE, torch.full((at.td.batch_size[0],), index, dtype=torch.int64))
                 info = {"seed": seed, "success": True, "failure_kind": None, "attempts": a + 1,
@@ -256,7 +261,6 @@ def _main() -> None:
     def main(cfg: DictConfig) -> None:
         print(collect(cfg))
 
-    os.environ.setdefault("MUJOCO_GL", "egl")
     main()
 
 

@@ -27,7 +27,7 @@ TRUNCATED = "truncated"
 REWARD = "reward"
 
 # Recurrent state keys (per batch element); the encoder writes ("next", key).
-MAMBA_SSM = "recurrent_state_ssm"  # [n_blocks, d_inner, d_state]
+MAMBA_SSM = "recurrent_state_ssm"  # [n_blocks, d_inner, d_state]; ("next", it) in sequence mode = the h trace
 MAMBA_CONV = "recurrent_state_conv"  # [n_blocks, d_inner, d_conv - 1]
 LSTM_H = "recurrent_state_h"  # [num_layers, hidden]
 LSTM_C = "recurrent_state_c"  # [num_layers, hidden]

@@ -12,8 +12,9 @@ import pytest
 from omegaconf import OmegaConf
 from synthetic_demos import write_synthetic_demos
 
-from ssm_imitation.__main__ import run
+from ssm_imitation.__main__ import check_config, run
 from ssm_imitation.config import compose
+from ssm_imitation.train import ConfigError
 
 LENGTHS = [30, 34, 38, 30, 42, 36, 31, 40]  # model steps per synthetic demo
 TINY = ["collect.n_demos=8", "collect.n_train=6", "train.epochs=3", "stages=[train,evaluate_offline,report]"]
@@ -51,19 +52,24 @@ def _app(*args, cwd, env=None, timeout=120):
                           timeout=timeout, env={**os.environ, **(env or {})})
 
 
-def test_invalid_combinations_get_a_clear_message(data_root, tmp_path):
-    out = _app("+model=lstm", "a_init=fixed_0.5", f"hydra.run.dir={tmp_path / 'a'}", cwd=tmp_path)
-    assert out.returncode != 0 and "a_init=fixed_0.5" in out.stderr and "Traceback" not in out.stderr
-    out = _app("+model=mamba", "window.length=35", f"data.root={data_root}", *TINY, f"hydra.run.dir={tmp_path / 'b'}",
+def test_a_init_on_a_model_without_one_is_rejected():
+    check_config(compose(["+model=mamba", "a_init=fixed_0.5"]), {"model": "mamba", "a_init": "fixed_0.5"})
+    check_config(compose(["+model=lstm"]), {"model": "lstm", "a_init": "learned"})
+    with pytest.raises(ConfigError, match="a_init=fixed_0.5 sets Mamba's A matrix, but model lstm has none"):
+        check_config(compose(["+model=lstm", "a_init=fixed_0.5"]), {"model": "lstm", "a_init": "fixed_0.5"})
+    with pytest.raises(ConfigError, match="unknown stage"):
+        check_config(compose(["+model=lstm", "stages=[train,evaluate]"]), {"model": "lstm"})
+
+
+def test_invalid_combination_on_the_command_line_is_one_clear_line(data_root, tmp_path):
+    out = _app("+model=lstm", "window.length=35", f"data.root={data_root}", *TINY, f"hydra.run.dir={tmp_path}",
                cwd=tmp_path)
-    assert out.returncode != 0 and "longer than the shortest training episode" in out.stderr
-    assert "Traceback" not in out.stderr
-    out = _app(cwd=tmp_path)
-    assert out.returncode != 0 and "lstm, mamba, transformer" in out.stderr
+    assert out.returncode != 0 and "Traceback" not in out.stderr
+    assert "error: window.length=35 steps (3.5 s) is longer than the shortest training episode" in out.stderr
 
 
 def test_joblib_multirun_runs_two_jobs(data_root, tmp_path):
-    out = _app("-m", "+model=mamba", f"data.root={data_root}", *TINY, "train.lr=0.001,0.002",
+    out = _app("-m", "+model=lstm", f"data.root={data_root}", *TINY, "train.epochs=1", "train.lr=0.001,0.002",
                "hydra/launcher=local_parallel", f"hydra.sweep.dir={tmp_path}", cwd=tmp_path, timeout=240)
     assert out.returncode == 0, out.stderr[-3000:]
     jobs = sorted(p.parent for p in tmp_path.glob("*/metrics.json"))

@@ -87,10 +87,12 @@ def test_free_space_transparency_ideal_sensors():
     For this slow motion (a <= 0.74 rad/s^2) it stays below half the operator's torque."""
     rec, law = _free_space_run(BilateralParams(encoder_counts=0, torque_quantisation=False))
     # Position sync: Kp = 400 s^-2 (20 rad/s) against observer lag only: 5 mrad (3.3 counts,
-    # 2.5 mm at the 0.5 m reach); 10 mrad on the wrist tilt (axis 6), whose small inertia takes
-    # the arm's acceleration through the off-diagonal coupling the diagonal model leaves to the DOB.
+    # 2.5 mm at the 0.5 m reach). 12 mrad on the wrist tilt (axis 6) and the finger (axis 8),
+    # whose inertia is mostly armature (0.0125 kg*m^2): the wrist takes the arm's acceleration
+    # through the off-diagonal coupling the diagonal model leaves to the DOB, the finger
+    # stick-slips on its 0.8 N*m friction. (Measured: 1.9 / 7.3 / 4.3 mrad.)
     bound = np.full(8, 5e-3)
-    bound[5] = 10e-3
+    bound[[5, 7]] = 12e-3
     assert np.all(np.abs(rec["err"]).max(axis=0) < bound)
     # Action-reaction: the sum is small next to the operator's torque ...
     assert np.all(_rms(rec["sum"])[DRIVEN] < 0.5 * _rms(rec["op"])[DRIVEN])
@@ -115,7 +117,7 @@ def test_free_space_tracking_with_servo_sensors():
     assert not law.pop_saturated()
 
 
-def _reference_law(st_f, st_l, p: BilateralParams, theta_f, theta_l, bias_f, bias_l, j_f, j_l, limit):
+def _reference_law(st_f, st_l, p: BilateralParams, theta_f, theta_l, bias_f, bias_l, j_f, j_l, limit, qd_f, qd_l):
     """The module docstring's equations, written out plainly (no quantisation), for one step."""
     out = []
     sides = [(st_f, theta_f, bias_f, j_f), (st_l, theta_l, bias_l, j_l)]
@@ -125,9 +127,11 @@ def _reference_law(st_f, st_l, p: BilateralParams, theta_f, theta_l, bias_f, bia
         yd = (st["yd"] + p.cutoff_dob * DT * (st["tm"] + p.cutoff_dob * j * w)) / (1 + p.cutoff_dob * DT)
         yr = (st["yr"] + p.cutoff_rfob * DT * (st["tm"] + p.cutoff_rfob * j * w - b)) / (1 + p.cutoff_rfob * DT)
         obs.append(dict(th=th, w=w, dis=yd - p.cutoff_dob * j * w, reac=yr - p.cutoff_rfob * j * w, j=j))
-    for s, o in ((obs[0], obs[1]), (obs[1], obs[0])):
+    for s, o, qd in ((obs[0], obs[1], qd_f), (obs[1], obs[0], qd_l)):
         tref = 0.5 * s["j"] * (p.kp * (o["th"] - s["th"]) + p.kd * (o["w"] - s["w"])) - 0.5 * p.kf * (s["reac"] + o["reac"])
-        out.append(np.clip(tref + s["dis"], -limit, limit))
+        hi = limit * np.clip(1 - qd / p.no_load_speed, 0, 1)
+        lo = -limit * np.clip(1 + qd / p.no_load_speed, 0, 1)
+        out.append(np.clip(tref + s["dis"], lo, hi))
     return out, obs
 
 
@@ -161,13 +165,32 @@ def test_kernel_matches_the_equations():
 
     tf, bf, jf = inputs(follower)
     tl, bl, jl = inputs(leader)
+    qd = [arm.data.qvel[[arm.model.joint(j).dofadr[0] for j in AXIS_JOINTS]].copy() for arm in (follower, leader)]
     law.step_teleop()
-    (tau_f, tau_l), obs = _reference_law(prev[0], prev[1], p, tf, tl, bf, bl, jf, jl, law.follower.torque_limit)
+    (tau_f, tau_l), obs = _reference_law(prev[0], prev[1], p, tf, tl, bf, bl, jf, jl, law.follower.torque_limit, *qd)
     np.testing.assert_allclose(law.motor_torque[0], tau_f, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(law.motor_torque[1], tau_l, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(law.reaction[0], obs[0]["reac"], rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(follower.data.ctrl, tau_f)  # written where MuJoCo applies it
     assert np.any(np.abs(law.reaction[0]) > 1e-3)  # a state where the check means something
+
+
+def test_servo_torque_speed_limit():
+    """Motoring torque falls along the motor's line to 0 at the no-load speed; braking keeps stall."""
+    arm = LeaderArm()
+    arm.reset(WORK_POSE)
+    law = BilateralLaw(BilateralParams(encoder_counts=0, torque_quantisation=False), _binding(arm), None, DT)
+    law.reset()
+    w0, stall = law.params.no_load_speed, law.follower.torque_limit[0]
+    far = np.zeros(16)
+    far[:8] = WORK_POSE
+    for speed, ahead, expect in ((0.5 * w0, +1.0, 0.5 * stall), (0.5 * w0, -1.0, -stall), (1.2 * w0, +1.0, 0.0)):
+        law.reset()
+        arm.data.qvel[0] = speed  # axis 1 spinning (rad/s), reference far ahead or behind
+        far[0] = WORK_POSE[0] + ahead
+        law.step_policy(far[:8], far[8:])
+        assert arm.data.ctrl[0] == pytest.approx(expect, abs=1e-12)
+        assert law.pop_saturated()
 
 
 def test_rest_holds_gravity():
@@ -228,7 +251,7 @@ def env():
 
     e = robosuite.make(
         "Lift", robots="CraneX7", has_renderer=False, has_offscreen_renderer=False, use_camera_obs=False,
-        control_freq=10, horizon=10**6, ignore_done=True, initialization_noise=None,
+        control_freq=10, horizon=10**6, ignore_done=True, initialization_noise=None, hard_reset=False,
     )
     yield e
     e.close()
@@ -283,6 +306,43 @@ def test_follower_contact_is_felt_at_the_leader(env):
     # friction + 0.1 inertia/lag), and the follower's balances it (action-reaction)
     assert np.all(np.abs(tau_l + tau_op) < 0.3)
     assert np.all(np.abs(tau_l + tau_f) < 0.15)
+
+
+class Switchable(PressDown):
+    """PressDown while `on`, hands off (zero torque) otherwise."""
+
+    on = True
+
+    def torque(self, t, q, qd):
+        return super().torque(t, q, qd) if self.on else np.zeros(8)
+
+
+def test_reference_survives_reset_and_resyncs(env):
+    """robosuite rebuilds the controller on every reset: the reference is handed over and the
+    leader restarts at rest at the follower's new pose."""
+    env.reset()
+    m, d = env.sim.model._model, env.sim.data._data
+    d.qpos[m.joint("robot0_joint1").qposadr[0]] = 1.2  # the hand away from the (randomly placed) cube
+    mujoco.mj_forward(m, d)
+    ctrl = env.robots[0].composite_controller
+    op = Switchable(d.qpos[ctrl.part.qpos_index].copy())
+    ref = LeaderReference(LeaderArm(like=m), op)
+    ctrl.set_reference(ref)
+    for _ in range(10):
+        env.step(np.zeros(16))
+    moved = ref.leader.q.copy()
+    assert moved[1] < op.q0[1] - 0.2  # the operator leaned the shoulder forward
+    env.reset()
+    op.on = False
+    ctrl2 = env.robots[0].composite_controller
+    assert ctrl2 is not ctrl and ctrl2.reference is ref
+    d.qpos[m.joint("robot0_joint1").qposadr[0]] = -0.5  # a new start pose, set after the reset
+    mujoco.mj_forward(m, d)
+    env.step(np.zeros(16))  # the first substep re-syncs
+    assert ctrl2.time == pytest.approx(0.1)
+    q_f = ctrl2.signals()[("follower", "pos")]
+    assert abs(ref.leader.q[0] + 0.5) < 0.01 and abs(ref.leader.q[1] - op.q0[1]) < 0.01
+    assert np.abs(ref.leader.q - q_f).max() < 0.01
 
 
 def test_policy_reference_hold_and_interpolate():

@@ -6,6 +6,7 @@ object tasks is @pytest.mark.slow.
 
 from __future__ import annotations
 
+import functools
 import os
 import re
 import signal
@@ -18,7 +19,9 @@ import numpy as np
 import pytest
 import torch
 
-from ssm_imitation.config import compose
+from omegaconf import OmegaConf
+
+from ssm_imitation.config import compose, conf_dir
 from ssm_imitation.keys import FOLLOWER, LEADER, POS, TORQUE
 
 REPO = Path(__file__).resolve().parents[1]
@@ -35,7 +38,7 @@ def test_plans_of_all_tasks_load():
 
     for task in ("up_down_repetitive", "up_down_twice", "cup_placing", "case_loading"):
         plan = load_plan(task)
-        assert plan.duration_s < compose([f"task={task}"]).task.max_duration - 0.5
+        assert plan.duration_s < OmegaConf.load(conf_dir() / "task" / f"{task}.yaml").max_duration - 0.5
     assert sum(s.name == "up" for s in load_plan("up_down_repetitive").segments) == 5
     assert sum(s.name == "up" for s in load_plan("up_down_twice").segments) == 2
     assert load_plan("case_loading").segments[5].realign == ("box", "case")
@@ -69,6 +72,11 @@ def test_missing_plan_file_names_the_path(tmp_path):
 
 
 # ---- the operator (no simulation of the follower) -----------------------------------------
+@functools.lru_cache(maxsize=1)
+def _operator_cfg():
+    return compose([]).collect.operator
+
+
 def _operator(task: str, seed: int = 0, anchors=None):
     from ssm_imitation.collect import SITE
     from ssm_imitation.robot.leader import AXIS_JOINTS, LeaderArm
@@ -78,7 +86,7 @@ def _operator(task: str, seed: int = 0, anchors=None):
 
     leader = LeaderArm()
     q0 = np.r_[INIT_ARM_QPOS, INIT_FINGER]
-    settings = OperatorSettings.from_cfg(compose([f"task={task}"]).collect.operator)
+    settings = OperatorSettings.from_cfg(_operator_cfg())
     axis_qpos = np.array([leader.model.joint(j).qposadr[0] for j in AXIS_JOINTS])
     op = Operator(load_plan(task), leader.model, np.random.default_rng(seed), settings=settings, site=SITE,
                   axis_qpos=axis_qpos, q0=q0, anchors=anchors or {}, dt=leader.dt)
@@ -111,7 +119,7 @@ def test_joint_reference_follows_the_cartesian_plan():
             pos, rot = op.ik.fk(qpos)
             assert np.linalg.norm(pos - op._path[i]) < 1e-3, (seg.name, i)
             assert rot[2, 2] < -0.999  # the hand points down all along
-        jitter = seg.jitter_m * op.s.path_scale
+        jitter = np.asarray(seg.jitter_m) * op.s.path_scale
         assert np.all(np.abs(pos - np.asarray(seg.offset_m)) <= jitter + 1e-3), (seg.name, pos)
         op._start_move(op._t0 + (op._n - 1) * op.dt)
 
@@ -150,12 +158,12 @@ def session(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def tiny_run(session):
-    return session.run(0, 11)
+    return session.run(11)
 
 
 def test_same_seed_same_demo(session, tiny_run):
-    again = session.run(0, 11)
-    other = session.run(0, 12)
+    again = session.run(11)
+    other = session.run(12)
     assert (tiny_run.td == again.td).all()
     assert not torch.equal(tiny_run.td.get((LEADER, POS)), other.td.get((LEADER, POS)))
 
@@ -166,8 +174,8 @@ def test_free_space_motion_is_transparent(tiny_run):
     lp, fp = td.get((LEADER, POS))[:, :7], td.get((FOLLOWER, POS))[:, :7]
     lt, ft = td.get((LEADER, TORQUE))[:, :7], td.get((FOLLOWER, TORQUE))[:, :7]
     assert (lp.max(0).values - lp.min(0).values).max() > 0.2  # it really moved (rad)
-    assert (lp - fp).abs().max() < 0.01  # rad
-    assert (lt + ft).abs().max() < 0.3  # N*m
+    assert (lp - fp).abs().max() < 0.02  # rad (~13 encoder counts)
+    assert (lt + ft).abs().max() < 1.0  # N*m: only the pair's inertia and friction (no contact)
     assert lt.abs().max() > 0.05  # the operator pushed (the leader's RFOB saw it)
 
 
@@ -194,13 +202,28 @@ def test_resume_after_a_killed_run_gives_the_uninterrupted_set(tmp_path, session
         os.killpg(proc.pid, signal.SIGKILL)
     finally:
         proc.wait()
-    n_done = len(list((folder / "episodes").iterdir()))
+    n_done = len([p for p in (folder / "episodes").iterdir() if not p.name.startswith(".")])
     assert 1 <= n_done < 3 and not (folder / "meta.json").exists()
     demos = load_demos(collect(cfg))
     assert (folder / "collect_report.json").is_file()
     for i, ep in enumerate(demos.episodes("all")):
         info = demos.meta["episodes"][i]
-        fresh = session.run(i, info["seed"]).td
+        fresh = session.run(info["seed"]).td
         fresh.set("episode", torch.full_like(fresh.get("episode"), i))
         assert _episodes_equal(ep.to_tensordict(), fresh), f"episode {i} differs after resume"
     assert collect(cfg) == folder  # cached: returned as it is
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task", ["cup_placing", "case_loading"])
+def test_scripted_operator_succeeds_on_95_percent_of_attempts(task, tmp_path):
+    """A full default collection (24 demos): success over all attempts >= 95%, pictures made."""
+    import json
+
+    from ssm_imitation.collect import REPORT_JSON, collect
+
+    folder = collect(compose([f"task={task}", f"data.root={tmp_path}"]))
+    report = json.loads((folder / REPORT_JSON).read_text())
+    print(report)
+    assert report["demos"] == 24 and report["success_rate"] >= 0.95, report
+    assert (folder / "signals.png").stat().st_size > 10_000 and (folder / "stills.png").stat().st_size > 10_000

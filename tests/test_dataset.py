@@ -376,8 +376,7 @@ def test_kill_mid_write_keeps_finished_episodes_and_resumes(tmp_path, cfg):
 
     reference = load_demos(finalize(collect(tmp_path / "straight", cfg).folder))
     assert (resumed.td == reference.td).all()
-    assert {k: v for k, v in resumed.meta.items() if k != "files"} == \
-        {k: v for k, v in reference.meta.items() if k != "files"}
+    assert resumed.meta == reference.meta  # the same bytes on disk (file checksums included)
 
 
 def test_interrupted_write_leaves_nothing_behind(tmp_path, cfg, monkeypatch):
@@ -416,6 +415,7 @@ def test_atomic_json_and_stale_temporaries(tmp_path):
     live.write_text("in progress")
     assert remove_stale_tmp(tmp_path) == [stale]
     assert live.exists() and path.exists()
+    assert remove_stale_tmp(tmp_path, any_owner=True) == [live] and path.exists()
 
 
 def test_seeds_are_stable_across_processes_and_distinct_per_path():

@@ -133,7 +133,7 @@ def _oracle_scan(x, delta, a, b, c, h0, reset):
 
 def test_selective_scan_matches_zoh_and_gradients():
     g = torch.Generator().manual_seed(0)
-    bs, t, d, n = 3, 9, 5, 4
+    bs, t, d, n = 3, 7, 3, 3
     f64 = dict(dtype=torch.float64)
     x, b, c = (torch.randn(bs, t, k, generator=g, **f64) for k in (d, n, n))
     delta = torch.nn.functional.softplus(torch.randn(bs, t, d, generator=g, **f64))

@@ -22,6 +22,7 @@ from ssm_imitation.evaluate.metrics import (
     FAILURE_KINDS,
     UpDownAxis,
     failure_tally,
+    high_frequency_rms,
     high_frequency_share,
     mean_squared_jerk,
     tracking_error,
@@ -38,7 +39,13 @@ from ssm_imitation.evaluate.online import (
     trial_seeds,
     with_policy_transforms,
 )
-from ssm_imitation.evaluate.online_report import details_table, success_table, write_records
+from ssm_imitation.evaluate.online_report import (
+    details_table,
+    success_table,
+    success_table_from_runs,
+    write_records,
+    write_video,
+)
 from ssm_imitation.keys import ACTION, FOLLOWER, IS_INIT, LEADER, LPF_STATE, NEXT, POS, TORQUE
 
 # ---------------------------------------------------------------- metrics
@@ -55,6 +62,12 @@ def test_wilson_interval_matches_hand_computed_values():
         wilson_interval(21, 20)
     with pytest.raises(ValueError, match="trials > 0"):
         wilson_interval(0, 0)
+
+
+def test_failure_kinds_are_the_task_envs():
+    from ssm_imitation.envs.detect import FAILURE_KINDS as ENV_KINDS
+
+    assert FAILURE_KINDS == ENV_KINDS
 
 
 def test_failure_tally_counts_every_kind_and_rejects_unknown():
@@ -74,8 +87,11 @@ def test_jerk_and_high_frequency_share_separate_smooth_from_vibrating():
     vib = 0.3 * np.sin(2 * np.pi * 3.0 * t)
     assert high_frequency_share(slow[:, None], dt, 2.0) < 1e-3
     assert high_frequency_share((slow + vib)[:, None], dt, 2.0) == pytest.approx(0.5, abs=0.02)
-    # a linear ramp or a still arm has no power to share
-    assert high_frequency_share(np.stack([t, np.ones_like(t)], 1), dt, 2.0) == 0.0
+    assert high_frequency_rms(slow[:, None], dt, 2.0) < 1e-3
+    assert high_frequency_rms((slow + vib)[:, None], dt, 2.0) == pytest.approx(0.3 / math.sqrt(2), rel=0.02)
+    # a slow ramp (not periodic) does not leak into the high band; a still arm has no power
+    assert high_frequency_share(t[:, None], dt, 2.0) < 1e-4
+    assert high_frequency_share(np.ones((50, 2)), dt, 2.0) == 0.0
     with pytest.raises(ValueError, match="Nyquist"):
         high_frequency_share(slow[:, None], dt, 6.0)
     with pytest.raises(ValueError, match="non-finite"):
@@ -179,6 +195,30 @@ def test_success_table_has_the_paper_layout():
         success_table(rows + [rows[0]])
 
 
+def test_success_table_from_run_folders(tmp_path):
+    for name, label, task, k in (("a", "Mamba (w=20)", "cup_placing", 19), ("b", "Mamba (w=20)", "case_loading", 14),
+                                 ("c", "Mamba (w=20)", "up_down_twice", None)):
+        (tmp_path / name / "online").mkdir(parents=True)
+        (tmp_path / name / "online" / "summary.json").write_text(
+            json.dumps({"label": label, "task": task, "successes": k, "trials": 20}))
+    lines = success_table_from_runs([tmp_path / n for n in "abc"]).splitlines()
+    assert lines[2] == "| Mamba (w=20) | 19/20 | 14/20 | -/20 |"
+    with pytest.raises(FileNotFoundError, match="evaluate_online"):
+        success_table_from_runs([tmp_path / "missing"])
+
+
+def test_video_round_trip(tmp_path):
+    import cv2
+
+    frames = [np.full((48, 64, 3), 20 * i, np.uint8) for i in range(6)]
+    path = write_video(tmp_path / "v.mp4", frames, fps=10)
+    cap = cv2.VideoCapture(str(path))
+    assert cap.get(cv2.CAP_PROP_FRAME_COUNT) == 6 and cap.get(cv2.CAP_PROP_FRAME_WIDTH) == 64
+    assert [p.name for p in tmp_path.iterdir()] == ["v.mp4"]  # no temporary left
+    with pytest.raises(ValueError, match="no frames"):
+        write_video(tmp_path / "w.mp4", [], fps=10)
+
+
 def test_records_round_trip_and_details_table(tmp_path):
     recs = [{"trial": 0, "seed": 11, "success": True, "failure_kind": None, "tracking_rms": 0.01},
             {"trial": 1, "seed": 12, "success": False, "failure_kind": "dropped", "tracking_rms": 0.02}]
@@ -261,15 +301,48 @@ def test_constant_policy_holds_still_and_times_out(home):
         env.close()
     assert len(trial.reference) == 20  # the env truncates at task.max_duration
     assert trial.success is False and trial.failure_kind == "timeout"
+    assert not trial.saturated and not trial.at_joint_limit
     drift = np.abs(trial.follower - home[:8].numpy()).max()
     assert drift < 0.01, f"a constant command should hold the arm still, it moved {drift:.4f} rad"
 
 
+def test_trial_placements_are_within_5_mm_and_differ(home):
+    cfg = _cfg("task.max_duration=0.2", "evaluate.trials=4", "evaluate.batch=4")
+    actor = make_actor(Constant(home), None, 0.1)
+    env = make_eval_env(cfg, actor, 0.1, batch=4)
+    try:
+        trials = run_trials(env, actor, trial_seeds(cfg), max_steps=2)
+    finally:
+        env.close()
+    mm = [t.placement_mm for t in trials]
+    assert all(0 < m <= 5.0 for m in mm), mm
+    assert len(set(mm)) == 4  # each trial seed places the cup anew
+
+
+class Step(TensorDictModuleBase):
+    """Commands `before` at the first step of a trial and `after` from then on."""
+
+    in_keys = [IS_INIT]
+    out_keys = [ACTION]
+
+    def __init__(self, before: torch.Tensor, after: torch.Tensor):
+        super().__init__()
+        self.before, self.after = before, after
+
+    def forward(self, td):
+        td.set(ACTION, torch.where(td[IS_INIT], self.before, self.after).expand(*td.batch_size, 16).clone())
+        return td
+
+
 def test_quarter_period_runs_the_model_four_times_as_often(home):
+    """Over 1 s, 100 ms calls the policy 10 times and 25 ms 40 times; the low-pass filter in the
+    loop gives both the same exact step response at the same times (tau 0.3 s)."""
     calls, sim_time = {}, {}
+    delta = torch.zeros(16)
+    delta[0] = 0.05  # rad on joint 1
     for period in (0.1, 0.025):
         cfg = _cfg("task.max_duration=1.0", f"evaluate.control_period={period}")
-        actor = make_actor(Constant(home), 0.3, execution_period(cfg))
+        actor = make_actor(Step(home, home + delta), 0.3, execution_period(cfg))
         env = make_eval_env(cfg, actor, execution_period(cfg))
         try:
             (trial,) = run_trials(env, actor, trial_seeds(cfg), max_steps=1000)
@@ -278,6 +351,8 @@ def test_quarter_period_runs_the_model_four_times_as_often(home):
             env.close()
         calls[period] = actor.calls
         assert len(trial.reference) == actor.calls
+        t = np.arange(actor.calls) * period
+        np.testing.assert_allclose(trial.reference[:, 0] - home[0].item(), 0.05 * (1 - np.exp(-t / 0.3)), atol=1e-6)
     assert calls == {0.1: 10, 0.025: 40}
     assert sim_time[0.1] == pytest.approx(1.0) and sim_time[0.025] == pytest.approx(1.0)
 
@@ -367,3 +442,20 @@ def test_stage_writes_table_records_and_figure(tmp_path, home):
     clash = [{**e, "seed": trial_seeds(cfg)[1]} for e in demos.meta["episodes"]]
     with pytest.raises(ValueError, match="are demonstration seeds"):
         evaluate_online(cfg, Constant(home), tmp_path / "run2", demos=replace(demos, meta={**demos.meta, "episodes": clash}))
+
+
+def test_up_down_detector_on_teleoperated_demonstrations():
+    """On real demonstrations: up_down_twice counts two cycles and stops, up_down_repetitive keeps
+    going; and the demonstrated motion has almost no power above the 2 Hz cut-off."""
+    from ssm_imitation.collect import Teleoperation
+    from ssm_imitation.evaluate.metrics import ARM
+
+    got = {}
+    for task in ("up_down_twice", "up_down_repetitive"):
+        demo, _ = Teleoperation(_cfg(f"task={task}")).demo(0)
+        q = demo[(FOLLOWER, POS)].double().numpy()
+        axis = UpDownAxis.from_demos([q])
+        got[task] = (axis.cycles(q), axis.stops_after(q, 0.1))
+        assert high_frequency_share(demo[(LEADER, POS)].double().numpy()[:, ARM], 0.1, 2.0) < 1e-3
+    assert got["up_down_twice"] == (2, True)
+    assert got["up_down_repetitive"][0] > 2 and got["up_down_repetitive"][1] is False

@@ -1,5 +1,6 @@
 """Task envs: success/failure detectors on states built directly (free-joint qpos, IK poses of the
-arm), seeded placement, exact control periods, reset without recompiling."""
+arm) and on a scripted top-grasp of the box (placed, or dropped), seeded placement, exact control
+periods, reset without recompiling."""
 
 from __future__ import annotations
 
@@ -9,8 +10,8 @@ import pytest
 import robosuite.utils.binding_utils as binding_utils
 
 from ssm_imitation.config import compose
-from ssm_imitation.envs import make_env, tasks_dir
-from ssm_imitation.envs.detect import ObjectState, TrialHistory, failure_kind, success, tilt
+from ssm_imitation.envs import make_env
+from ssm_imitation.envs.detect import FAILURE_KINDS, ObjectState, TrialHistory, failure_kind, success, tilt
 
 UPRIGHT = np.array([1.0, 0.0, 0.0, 0.0])
 # Grip-site orientations (columns: gripper x = finger closing axis, y, z = approach), world frame.
@@ -109,6 +110,7 @@ def test_failure_kind_order():
     assert failure_kind(away, TrialHistory(saturated=True), 0.26, below_table=False) == "saturation"
     assert failure_kind(away, TrialHistory(), 0.26, below_table=False) == "timeout"  # never picked up
     assert failure_kind(held, TrialHistory(moved=True), 0.26, below_table=False) == "timeout"  # still carrying
+    assert failure_kind(held, TrialHistory(), 0.26, below_table=False) in FAILURE_KINDS
 
 
 def _history(samples):
@@ -218,6 +220,51 @@ def test_motion_tasks_have_no_objects_and_never_succeed():
     assert env.failure_kind() is None
 
 
+def _arm_targets(env, points, rot):
+    """Arm angles (rad) putting the grip site at each point (m) with orientation `rot`, each IK
+    solve starting from the previous solution; the simulation state is left as it was."""
+    d, qadr = env.sim.data._data, env.robots[0]._ref_joint_pos_indexes
+    saved, out = d.qpos.copy(), []
+    for p in points:
+        assert reach(env, p, rot) < 1e-4, p
+        out.append(d.qpos[qadr].copy())
+    d.qpos[:] = saved
+    mujoco.mj_forward(env.sim.model._model, d)
+    return out
+
+
+def _play(env, segments):
+    """Drive the leader reference in joint space through (arm angles [7], finger rad, duration s)
+    segments with smoothstep profiles; returns the last step's info."""
+    cur, info = env.signals()[("follower", "pos")].copy(), None
+    for q, finger, duration in segments:
+        target, n = np.concatenate([q, [finger]]), int(round(duration / env.control_period))
+        for k in range(1, n + 1):
+            s = k / n
+            _, _, _, info = env.step(np.concatenate([cur + s * s * (3 - 2 * s) * (target - cur), np.zeros(8)]))
+        cur = target
+    return info
+
+
+@pytest.mark.parametrize("drop", [False, True])
+def test_scripted_box_loading(case_env, drop):
+    """A top grasp carried into the case succeeds; opened 10 cm above the table it is a drop."""
+    case_env.reset(seed=4)
+    grip, up = np.array([0.0, 0.0, 0.065]), np.array([0.0, 0.0, 0.1])  # grip site 1.5 cm under the top
+    box = case_env.object_poses()["box"][:3] - [0.0, 0.0, 0.04]
+    dst = case_env.anchors()["case"] + ([0.0, 0.1, 0.0] if drop else 0.0)
+    points = [box + grip + up, box + grip, box + grip + up, dst + grip + up, dst + grip + [0.0, 0.0, 0.008]]
+    q = _arm_targets(case_env, points, TOP_GRASP)
+    segments = [(q[0], 1.0, 1.0), (q[1], 1.0, 0.8), (q[1], 0.0, 0.5), (q[2], 0.0, 1.0), (q[3], 0.0, 1.5)]
+    segments += [(q[3], 1.0, 0.5)] if drop else [(q[4], 0.0, 0.8), (q[4], 1.0, 0.5), (q[3], 1.0, 0.8)]
+    info = _play(case_env, segments)
+    assert case_env.history.touched and case_env.history.moved
+    if drop:
+        assert case_env.history.dropped and not info["success"] and info["failure_kind"] == "dropped"
+    else:
+        assert info["success"] and info["failure_kind"] is None and not case_env.history.dropped
+
+
 # ----- placement, periods, reset -----------------------------------------------------------------
 def test_placement_is_seeded_and_within_5mm(cup_env):
     nominal = cup_env.anchors()["cup"]
@@ -262,7 +309,31 @@ def test_reset_does_not_recompile(cup_env, monkeypatch):
     assert cup_env.sim is sim and cup_env.sim.model._model is model
 
 
-def test_task_assets_found():
+def test_tasks_dir_repo_then_installed_copy(tmp_path, monkeypatch):
+    from ssm_imitation.envs import paths
+
     for task, files in {"cup_placing": ["cup.xml", "target.xml"], "case_loading": ["box.xml", "case.xml"]}.items():
         for f in files:
-            assert (tasks_dir() / task / f).is_file()
+            assert paths.task_asset(task, f).is_file()
+    installed = tmp_path / "site" / "ssm_imitation" / "tasks"
+    (installed / "cup_placing").mkdir(parents=True)
+    (installed / "cup_placing" / "cup.xml").write_text("<mujoco/>")
+    monkeypatch.setattr(paths, "REPO_TASKS_DIR", tmp_path / "tasks")  # not there: an installed package
+    monkeypatch.setattr(paths, "PACKAGE_TASKS_DIR", installed)
+    assert paths.tasks_dir() == installed
+    monkeypatch.setattr(paths, "PACKAGE_TASKS_DIR", tmp_path / "nowhere")
+    with pytest.raises(FileNotFoundError, match="no tasks folder"):
+        paths.tasks_dir()
+    monkeypatch.setattr(paths, "PACKAGE_TASKS_DIR", installed)
+    with pytest.raises(FileNotFoundError, match="case.xml"):
+        paths.task_asset("case_loading", "case.xml")  # a file missing from the copy is named
+
+
+def test_incomplete_task_config_is_a_clear_error():
+    from omegaconf import OmegaConf
+
+    cfg = compose(["task=case_loading"])
+    task = OmegaConf.to_container(cfg.task, resolve=True)
+    del task["case_pos"]
+    with pytest.raises(ValueError, match="case_pos"):
+        make_env(task, cfg.bilateral, seed=0)

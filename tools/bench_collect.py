@@ -44,11 +44,11 @@ def bench(task: str, trials: int) -> dict:
 
     cfg = compose([f"task={task}", "data.root=/tmp/ssm_imitation_bench"])
     session = Teleoperation(cfg)
-    session.run(0, derive_seed(0, "bench", 0))  # warm-up (numba caches, first allocations)
+    session.run(derive_seed(0, "bench", 0))  # warm-up (numba caches, first allocations)
     sim = wall = 0.0
     for k in range(trials):
         t0 = time.perf_counter()
-        at = session.run(k, derive_seed(0, "bench", k + 1))
+        at = session.run(derive_seed(0, "bench", k + 1))
         wall += time.perf_counter() - t0
         sim += (at.td.batch_size[0] - 1) * session.period
     env = session.env

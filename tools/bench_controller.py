@@ -1,7 +1,7 @@
 """Cost of the BILATERAL controller: one control period (100 ms = 50 substeps of 2 ms) against 50 raw
 `mujoco.mj_step` calls on the same compiled model, in the same process.
 
-    python tools/bench_controller.py [--periods 200] [--repeats 5]
+    python tools/bench_controller.py [--periods 200] [--repeats 7]
 
 Rows (per control period; median over `repeats` interleaved rounds, ratio per round):
   raw mj_step x50            the follower's compiled model alone (reference)
@@ -15,6 +15,7 @@ Rows (per control period; median over `repeats` interleaved rounds, ratio per ro
 from __future__ import annotations
 
 import argparse
+import math
 import time
 
 import mujoco
@@ -41,7 +42,7 @@ class SineOperator:
         self._d = np.zeros_like(self.q0)
 
     def torque(self, t, q, qd):
-        np.multiply(self.amp, np.sin(2 * np.pi * 0.25 * t), out=self.target)
+        np.multiply(self.amp, math.sin(2 * math.pi * 0.25 * t), out=self.target)
         self.target += self.q0
         np.subtract(self.target, q, out=self.tau)
         self.tau *= 5.0

@@ -36,22 +36,23 @@ from ssm_imitation.models.selective_scan import selective_scan
 D_INNER, D_STATE, BATCH = 32, 4, 18
 
 
-def compare(ref_fn, our_fn, repeats: int, min_s: float = 0.1) -> tuple[float, float, float]:
-    """Seconds per call of the reference and ours, and the ratio ref/ours (medians).
+def compare(ref_fn, our_fn, repeats: int, min_s: float = 0.1) -> tuple[float, float, float, float]:
+    """Wall seconds per call of the reference and of ours, and the ratios ref/ours (wall, CPU).
 
     The two are timed in alternation, `repeats` pairs of at least `min_s` each, so that load
-    from other processes falls on both alike; the ratio is the median of the pairs' ratios.
+    from other processes falls on both alike; each figure is the median over the pairs. The CPU
+    ratio (process CPU time) is the one to trust on a loaded machine for single-thread rows.
     """
     def per_call(fn, n):
-        t0 = time.perf_counter()
+        w0, c0 = time.perf_counter(), time.process_time()
         for _ in range(n):
             fn()
-        return (time.perf_counter() - t0) / n
+        return (time.perf_counter() - w0) / n, (time.process_time() - c0) / n
 
-    counts = [max(1, int(min_s / max(per_call(fn, 1), 1e-7))) for fn in (ref_fn, our_fn)]
+    counts = [max(1, int(min_s / max(per_call(fn, 1)[0], 1e-7))) for fn in (ref_fn, our_fn)]
     pairs = [(per_call(ref_fn, counts[0]), per_call(our_fn, counts[1])) for _ in range(repeats)]
-    return (statistics.median(p[0] for p in pairs), statistics.median(p[1] for p in pairs),
-            statistics.median(p[0] / p[1] for p in pairs))
+    return (statistics.median(r[0] for r, _ in pairs), statistics.median(o[0] for _, o in pairs),
+            statistics.median(r[0] / o[0] for r, o in pairs), statistics.median(r[1] / o[1] for r, o in pairs))
 
 
 def scan_inputs(t: int):
@@ -106,7 +107,7 @@ def check_scan_equal(t: int) -> float:
     return worst
 
 
-def bench_threads(threads: int, repeats: int) -> list[tuple[str, float, float, float]]:
+def bench_threads(threads: int, repeats: int) -> list[tuple]:
     torch.set_num_threads(threads)
     rows = []
     for t in (200, 600):
@@ -128,7 +129,7 @@ def bench_threads(threads: int, repeats: int) -> list[tuple[str, float, float, f
     return rows
 
 
-def bench_step(repeats: int) -> list[tuple[str, float, float, float]]:
+def bench_step(repeats: int) -> list[tuple]:
     torch.set_num_threads(1)
     torch.manual_seed(0)
     ref = RefMamba(MambaConfig(d_model=16, n_layers=1, d_state=D_STATE, expand_factor=2, d_conv=4)).eval()
@@ -175,12 +176,15 @@ def main() -> None:
     for t in (200, 600):
         print(f"check: scan T={t} output and gradients equal mambapy pscan (ZOH inputs), max rel err "
               f"{check_scan_equal(t):.1e}")
-    print(f"\n{'row':<62} {'threads':>7} {'reference':>11} {'ours':>11} {'ratio':>7}")
+    print(f"\n{'row (reference vs ours)':<62} {'threads':>7} {'ref wall':>11} {'ours wall':>11} "
+          f"{'ratio wall':>10} {'ratio CPU':>9}")
     for threads in args.threads:
-        for name, ref, ours, ratio in bench_threads(threads, args.repeats):
-            print(f"{name:<62} {threads:>7} {ref * 1e3:>9.3f}ms {ours * 1e3:>9.3f}ms {ratio:>6.1f}x", flush=True)
-    for name, ref, ours, ratio in bench_step(args.repeats):
-        print(f"{name:<62} {1:>7} {ref * 1e6:>9.1f}us {ours * 1e6:>9.1f}us {ratio:>6.1f}x", flush=True)
+        for name, ref, ours, ratio, ratio_cpu in bench_threads(threads, args.repeats):
+            print(f"{name:<62} {threads:>7} {ref * 1e3:>9.3f}ms {ours * 1e3:>9.3f}ms {ratio:>9.1f}x {ratio_cpu:>8.1f}x",
+                  flush=True)
+    for name, ref, ours, ratio, ratio_cpu in bench_step(args.repeats):
+        print(f"{name:<62} {1:>7} {ref * 1e6:>9.1f}us {ours * 1e6:>9.1f}us {ratio:>9.1f}x {ratio_cpu:>8.1f}x",
+              flush=True)
 
 
 if __name__ == "__main__":

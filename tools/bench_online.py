@@ -4,15 +4,17 @@
                                  [--checkpoint RUN_OR_FILE] [--seconds 4]
 
 For each encoder (untrained weights unless --checkpoint: the time does not depend on them) it
-runs one trial of `--seconds` simulated seconds at 100 ms and at 25 ms, and, as the reference in
-the same process, the same trial driven by a zero-cost constant policy (simulation only). It
-prints the trial wall time, the share of it spent in the policy, the ratio to the reference
-trial, and the policy's step time as a fraction of the control period (100 ms and 25 ms).
+times trials of `--seconds` simulated seconds at 100 ms and at 25 ms, alternating with the same
+trial driven by a zero-cost policy that replays the model's own commands (the same simulation
+without the model: the reference, same process). It prints medians: the trial wall time, its ratio to the reference trial, the
+share of the trial spent in the policy, and the policy's step time (batch 1, state carried) as a
+fraction of the control period. The machine's load shows in the numbers: compare rows of one run.
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import time
 
 import torch
@@ -21,52 +23,78 @@ from tensordict.nn import TensorDictModuleBase
 
 from ssm_imitation.config import compose
 from ssm_imitation.evaluate.online import execution_period, make_actor, make_eval_env, run_trials, trial_seeds
-from ssm_imitation.keys import ACTION, FOLLOWER, OBSERVATION, POS
+from ssm_imitation.keys import ACTION, IS_INIT, OBSERVATION
 
 
-class HoldPose(TensorDictModuleBase):
-    """Zero-cost policy: command the follower's current angles, zero torque."""
+class ReplayActions(TensorDictModuleBase):
+    """Zero-cost policy: replays recorded actions [T, 16], from the start at every new trial."""
 
-    in_keys = [(FOLLOWER, POS)]
+    in_keys = [IS_INIT]
     out_keys = [ACTION]
 
+    def __init__(self, actions: torch.Tensor):
+        super().__init__()
+        self.actions, self.k = actions, 0
+
     def forward(self, td):
-        q = td.get((FOLLOWER, POS))
-        td.set(ACTION, torch.cat([q, torch.zeros_like(q)], -1))
+        self.k = 0 if bool(td.get(IS_INIT).all()) else self.k + 1
+        td.set(ACTION, self.actions[min(self.k, len(self.actions) - 1)].clone())
         return td
 
 
-def step_time(policy, n: int = 300) -> float:
-    """Mean wall time (s) of one step-mode call at batch 1, state carried as in the closed loop."""
+def step_time(policy, n: int = 200, blocks: int = 5) -> float:
+    """Median over `blocks` of the mean wall time (s) of one step-mode call at batch 1, state carried."""
     from tensordict import TensorDict
 
-    from ssm_imitation.keys import IS_INIT, NEXT
+    from ssm_imitation.keys import NEXT
 
-    td = TensorDict({OBSERVATION: torch.randn(1, 16), IS_INIT: torch.ones(1, 1, dtype=torch.bool)}, [1])
+    def fresh(nxt):
+        return TensorDict({OBSERVATION: torch.randn(1, 16), IS_INIT: torch.zeros(1, 1, dtype=torch.bool),
+                           **({} if nxt is None else nxt.to_dict())}, [1])
+
+    td = fresh(None)
+    td[IS_INIT] = torch.ones(1, 1, dtype=torch.bool)
+    means = []
     with torch.no_grad():
-        for i in range(n + 20):
-            if i == 20:
-                t0 = time.perf_counter()
-            td = policy(td)
-            nxt = td.get(NEXT, None)
-            td = TensorDict({OBSERVATION: torch.randn(1, 16), IS_INIT: torch.zeros(1, 1, dtype=torch.bool),
-                             **({} if nxt is None else nxt.to_dict())}, [1])
-    return (time.perf_counter() - t0) / n
+        for _ in range(20):  # warm-up
+            td = fresh(policy(td).get(NEXT, None))
+        for _ in range(blocks):
+            t0 = time.perf_counter()
+            for _ in range(n):
+                td = fresh(policy(td).get(NEXT, None))
+            means.append((time.perf_counter() - t0) / n)
+    return statistics.median(means)
 
 
-def one_trial(cfg, policy) -> tuple[float, float, int]:
-    """(wall s, policy s, steps) of one trial of cfg.task.max_duration simulated seconds."""
-    period = execution_period(cfg)
-    actor = make_actor(policy, cfg.evaluate.lpf_tau, period)
-    seed = trial_seeds(cfg, 1)[0]
-    env = make_eval_env(cfg, actor, period, seed=seed)
-    try:
+class Bench:
+    """One env per policy; trials timed after a warm-up trial, alternating between policies."""
+
+    def __init__(self, cfg, policy):
+        self.period = execution_period(cfg)
+        self.seed = trial_seeds(cfg, 1)[0]
+        self.steps = round(cfg.task.max_duration / self.period)
+        self.actor = make_actor(policy, cfg.evaluate.lpf_tau, self.period)
+        self.env = make_eval_env(cfg, self.actor, self.period, seed=self.seed)
+        self.actions = self.trial()[3]  # warm-up; its commands drive the reference trials
+
+    def trial(self) -> tuple[float, float, int, torch.Tensor]:
+        """(wall s, policy s, steps, commands [T, 16]) of one trial."""
+        self.actor.seconds = 0.0
         t0 = time.perf_counter()
-        (trial,) = run_trials(env, actor, [seed], max_steps=round(cfg.task.max_duration / period))
+        (trial,) = run_trials(self.env, self.actor, [self.seed], max_steps=self.steps)
         wall = time.perf_counter() - t0
-    finally:
-        env.close()
-    return wall, actor.seconds, len(trial.reference)
+        return wall, self.actor.seconds, len(trial.reference), torch.as_tensor(trial.reference, dtype=torch.float32)
+
+
+def timed(model: Bench, reference: Bench, repeats: int) -> tuple[float, float, float, int]:
+    """Medians over `repeats` alternating trials: (model trial s, reference trial s, policy share, steps)."""
+    rows = []
+    for _ in range(repeats):
+        ref_wall = reference.trial()[0]
+        wall, pol_s, steps, _ = model.trial()
+        rows.append((wall, ref_wall, pol_s / wall))
+    med = [statistics.median(c) for c in zip(*rows)]
+    return med[0], med[1], med[2], steps
 
 
 def main() -> None:
@@ -75,6 +103,7 @@ def main() -> None:
     ap.add_argument("--models", nargs="+", default=["mamba", "lstm", "transformer"])
     ap.add_argument("--checkpoint", default=None, help="a trained run folder or checkpoint (one model)")
     ap.add_argument("--seconds", type=float, default=4.0, help="simulated seconds per trial")
+    ap.add_argument("--repeats", type=int, default=3, help="timed trials per policy (medians)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     print(f"task {args.task}, {args.seconds:g} s simulated per trial, torch threads 1")
@@ -90,12 +119,15 @@ def main() -> None:
                 policy = load_policy(args.checkpoint)
             else:
                 policy = instantiate(cfg.model).eval()
-            ref_wall, _, _ = one_trial(cfg, HoldPose())
-            wall, pol_s, steps = one_trial(cfg, policy)
-            st = step_time(make_actor(policy, cfg.evaluate.lpf_tau, period).module)
+            model = Bench(cfg, policy)
+            reference = Bench(cfg, ReplayActions(model.actions))
+            wall, ref_wall, share, steps = timed(model, reference, args.repeats)
+            model.env.close()
+            reference.env.close()
+            st = step_time(model.actor.module)
             label = type(policy).__name__
             print(f"{label:<22}{period * 1e3:>6.0f}ms{steps:>7}{wall:>9.2f}{wall / ref_wall:>11.2f}"
-                  f"{pol_s / wall:>14.1%}{st * 1e3:>9.3f}{st / period:>13.4f}")
+                  f"{share:>14.1%}{st * 1e3:>9.3f}{st / period:>13.4f}")
 
 
 if __name__ == "__main__":

@@ -3,7 +3,7 @@ observables once per period) against references in the same process, per task.
 
     python tools/bench_task_env.py [--periods 40] [--repeats 3] [--tasks cup_placing case_loading]
 
-Rows (best of `repeats`, per 100 ms control period = 50 substeps):
+Rows (best of `repeats`, rows interleaved, per 100 ms control period = 50 substeps):
   raw mj_step x50         the task's compiled model alone, arm unpowered (reference)
   robosuite step loop     robosuite's MujocoEnv.step on the same env: observables updated at
                           every substep (what TaskEnv.step replaces)
@@ -37,17 +37,16 @@ class StillOperator:
         return self.tau
 
 
-def best_of(fn, periods, repeats):
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(periods):
-            fn()
-        times.append((time.perf_counter() - t0) / periods)
-    return min(times)
+def timed(fn, periods: int) -> float:
+    t0 = time.perf_counter()
+    for _ in range(periods):
+        fn()
+    return (time.perf_counter() - t0) / periods
 
 
 def bench(task: str, periods: int, repeats: int) -> list[tuple[str, float]]:
+    """Best time per control period (s) of each row; the rows alternate within every repeat, so
+    a burst of load from elsewhere hits them alike."""
     cfg = compose([f"task={task}", "task.max_duration=1000"])
     env = make_env(cfg.task, cfg.bilateral, seed=0)
     env.reset()
@@ -55,7 +54,6 @@ def bench(task: str, periods: int, repeats: int) -> list[tuple[str, float]]:
     ctrl = env.robots[0].composite_controller
     hold = np.concatenate([ctrl.signals()[("follower", "pos")], np.zeros(8)])
     substeps = env.substeps(0)
-
     raw = mujoco.MjData(model)
     mujoco.mj_copyData(raw, model, data)
 
@@ -63,15 +61,23 @@ def bench(task: str, periods: int, repeats: int) -> list[tuple[str, float]]:
         for _ in range(substeps):
             mujoco.mj_step(model, raw)
 
-    rows = [("raw mj_step x50", best_of(raw_period, periods, repeats))]
-    ctrl.set_reference(PolicyReference("hold"))
-    env.step(hold)  # compile / warm up
-    rows.append(("robosuite step loop", best_of(lambda: super(TaskEnv, env).step(hold), periods, repeats)))
-    rows.append(("TaskEnv.step policy", best_of(lambda: env.step(hold), periods, repeats)))
-    ctrl.set_reference(LeaderReference(LeaderArm(like=model), StillOperator()))
-    env.step(hold)
-    rows.append(("TaskEnv.step teleop", best_of(lambda: env.step(hold), periods, repeats)))
-    return rows
+    policy = PolicyReference("hold")
+    teleop = LeaderReference(LeaderArm(like=model), StillOperator())
+    names = ("raw mj_step x50", "robosuite step loop", "TaskEnv.step policy", "TaskEnv.step teleop")
+    best = dict.fromkeys(names, float("inf"))
+    for r in range(repeats + 1):  # the first round compiles and warms up, untimed
+        ctrl.set_reference(policy)
+        rows = [
+            (names[0], raw_period),
+            (names[1], lambda: super(TaskEnv, env).step(hold)),
+            (names[2], lambda: env.step(hold)),
+        ]
+        times = {name: timed(fn, periods) for name, fn in rows}
+        ctrl.set_reference(teleop)
+        times[names[3]] = timed(lambda: env.step(hold), periods)
+        if r:
+            best = {k: min(best[k], times[k]) for k in names}
+    return list(best.items())
 
 
 def main():

@@ -13,5 +13,6 @@ nominal_inertia: scheduled # DOB/RFOB nominal inertia: "scheduled" = mass-matrix
 encoder_counts: 4096       # encoder counts per revolution (1.53 mrad per count); 0 = ideal angle
 torque_quantisation: true  # measured motor torque in servo current steps (4.8 mN*m XM430, 6.5 mN*m XM540)
 torque_noise_std: 0.0      # Gaussian noise on the measured motor torque (N*m); 0 = off
+no_load_speed: 4.817       # servo no-load speed at 12 V (rad/s): the motoring torque limit falls linearly to 0 there; 0 = off
 seed: 0                    # seed of the torque noise (the env factory may override it)
 policy_reference: hold     # autonomous execution: leader response between policy updates, "hold" or "interpolate"

@@ -24,13 +24,13 @@ operator:
   max_torque: [4.0, 8.0, 4.0, 4.0, 2.0, 2.0, 2.0, 3.0]     # N*m, human effort bound per axis
   grip_moment: [2.2, 2.8]  # N*m, per-trial range of the squeeze on the gripper (both fingers' friction, 0.8 each, plus the grip)
   grip_close_deg: -5.0     # deg, gripper reference while squeezing (below any contact angle)
-  ik_dt: 0.1               # s, sampling of the Cartesian path for IK (splined to 2 ms)
+  ik_dt: 0.2               # s, sampling of the Cartesian path for IK (splined to 2 ms)
   variation:               # per trial
     time_scale: 0.05       # +- fraction of all durations
     segment_time: 0.05     # +- fraction of each segment's duration
     path_scale: 1.0        # multiplier on the plans' jitter_m (per-target offset bound, m)
   contact:                 # yielding to the felt contact
-    deviation_m: 0.012     # m, site deviation from the reference felt as an obstacle
+    deviation_m: 0.008     # m, site deviation from the reference felt as an obstacle
     dwell_s: 0.04          # s, how long it must last
     pause_s: [0.2, 0.5]    # s, pause after yielding (uniform)
     backoff_m: 0.02        # m, upward back-off before a realigned retry

@@ -16,7 +16,9 @@ Per axis i, side s in {leader, follower}, other side o (all 8 axes at once, ever
                      torque); unmodelled joint friction stays in it, as on the real arm.
     law              tau_ref_s = J_s/2 (Kp (theta_o - theta_s) + Kd (omega_o - omega_s))
                                  - Kf/2 (tau_reac_s + tau_reac_o)
-                     tau_m_s   = clip(tau_ref_s + tau_dis_s, +-torque limit)
+                     tau_m_s   = clip(tau_ref_s + tau_dis_s, servo limit)
+    servo limit      +-stall torque; while motoring, the motor's torque-speed line
+                     stall * (1 - |qd| / no-load speed) (4.817 rad/s at 12 V)
 
 The DOB makes each joint its nominal inertia driven by tau_ref (within its bandwidth). Then the
 difference mode obeys  a_d = -Kp theta_d - Kd omega_d  (theta_d = theta_l - theta_f -> 0) and the
@@ -56,7 +58,7 @@ FOLLOWER_SIDE, LEADER_SIDE = 0, 1
 # State rows, per side and axis.
 S_THETA, S_OMEGA, S_YDOB, S_YRFOB, S_TAUM, S_TAUDIS, S_TAUREAC, S_J, S_JCONST, S_TAUMEAS, N_STATE = range(11)
 # Parameter vector entries.
-P_KP, P_KD, P_KF, P_GV, P_GD, P_GR, P_DT, P_RES, P_SCHED, N_PARAM = range(10)
+P_KP, P_KD, P_KF, P_GV, P_GD, P_GR, P_DT, P_RES, P_SCHED, P_W0, N_PARAM = range(11)
 # Index rows, per side: qpos address, dof address, mass-matrix diagonal address, actuator id,
 # mimic dof address (-1: none), mimic mass-matrix diagonal address (-1: none).
 I_QPOS, I_DOF, I_MADR, I_ACT, I_MIMIC_DOF, I_MIMIC_MADR, N_INDEX = range(7)
@@ -80,9 +82,11 @@ class BilateralParams:
     torque_quantisation: bool = True  # servo current resolution (2.69 mA * torque constant)
     torque_noise_std: float = 0.0  # N*m, Gaussian noise on the measured motor torque
     seed: int = 0  # for the torque noise
+    no_load_speed: float = 4.817  # rad/s, servo no-load speed at 12 V (torque-speed line); 0 = off
 
     _NUMERIC = {"kp": float, "kd": float, "kf": float, "cutoff_velocity": float, "cutoff_dob": float,
-                "cutoff_rfob": float, "torque_noise_std": float, "encoder_counts": int, "seed": int}
+                "cutoff_rfob": float, "torque_noise_std": float, "encoder_counts": int, "seed": int,
+                "no_load_speed": float}
 
     def __post_init__(self):
         for name in ("kp", "kd", "kf", "cutoff_velocity", "cutoff_dob", "cutoff_rfob"):
@@ -93,6 +97,8 @@ class BilateralParams:
             raise ValueError(f"bilateral.nominal_inertia must be 'scheduled' or 'constant', got {self.nominal_inertia!r}")
         if int(self.encoder_counts) < 0:
             raise ValueError(f"bilateral.encoder_counts must be >= 0 (0 = off), got {self.encoder_counts!r}")
+        if not (self.no_load_speed >= 0):
+            raise ValueError(f"bilateral.no_load_speed must be >= 0 rad/s (0 = off), got {self.no_load_speed!r}")
         if not (self.torque_noise_std >= 0):
             raise ValueError(f"bilateral.torque_noise_std must be >= 0 N*m, got {self.torque_noise_std!r}")
 
@@ -160,19 +166,29 @@ def _observe(st, p, tau_step, noise, qpos, qm, bias, idx):
 
 
 @njit(cache=True)
-def _law(st, other_theta, other_omega, other_reac, p, limit, ctrl, idx):
-    """Four-channel law for one side; writes the saturated motor torque to `ctrl`. Returns 1.0 if saturated."""
-    kp, kd, kf = p[P_KP], p[P_KD], p[P_KF]
+def _law(st, other_theta, other_omega, other_reac, p, limit, qvel, ctrl, idx):
+    """Four-channel law for one side; writes the saturated motor torque to `ctrl`. Returns 1.0 if saturated.
+
+    Servo limit: +-stall torque, and while motoring the torque-speed line of the motor at 12 V,
+    stall * (1 - |qd| / no-load speed), using the joint's true speed (back-EMF is physics)."""
+    kp, kd, kf, w0 = p[P_KP], p[P_KD], p[P_KF], p[P_W0]
     sat = 0.0
     for i in range(st.shape[1]):
         tref = 0.5 * st[S_J, i] * (kp * (other_theta[i] - st[S_THETA, i]) + kd * (other_omega[i] - st[S_OMEGA, i]))
         tref -= 0.5 * kf * (st[S_TAUREAC, i] + other_reac[i])
         tm = tref + st[S_TAUDIS, i]
-        if tm > limit[i]:
-            tm = limit[i]
+        hi, lo = limit[i], -limit[i]
+        if w0 > 0.0:
+            qd = qvel[idx[I_DOF, i]]
+            if qd > 0.0:
+                hi = limit[i] * max(0.0, 1.0 - qd / w0)
+            elif qd < 0.0:
+                lo = -limit[i] * max(0.0, 1.0 + qd / w0)
+        if tm > hi:
+            tm = hi
             sat = 1.0
-        elif tm < -limit[i]:
-            tm = -limit[i]
+        elif tm < lo:
+            tm = lo
             sat = 1.0
         st[S_TAUM, i] = tm
         ctrl[idx[I_ACT, i]] = tm
@@ -180,18 +196,18 @@ def _law(st, other_theta, other_omega, other_reac, p, limit, ctrl, idx):
 
 
 @njit(cache=True)
-def teleop_step(st, p, limit, tau_step, noise, f_qpos, f_qm, f_bias, f_ctrl, l_qpos, l_qm, l_bias, l_ctrl, idx):
+def teleop_step(st, p, limit, tau_step, noise, f_qpos, f_qvel, f_qm, f_bias, f_ctrl, l_qpos, l_qvel, l_qm, l_bias, l_ctrl, idx):
     """One 2 ms step of both arms: observe both, then the law on both. Returns 1.0 if any axis saturated."""
     fs, ls = st[FOLLOWER_SIDE], st[LEADER_SIDE]
     _observe(fs, p, tau_step, noise[FOLLOWER_SIDE], f_qpos, f_qm, f_bias, idx[FOLLOWER_SIDE])
     _observe(ls, p, tau_step, noise[LEADER_SIDE], l_qpos, l_qm, l_bias, idx[LEADER_SIDE])
-    sf = _law(fs, ls[S_THETA], ls[S_OMEGA], ls[S_TAUREAC], p, limit, f_ctrl, idx[FOLLOWER_SIDE])
-    sl = _law(ls, fs[S_THETA], fs[S_OMEGA], fs[S_TAUREAC], p, limit, l_ctrl, idx[LEADER_SIDE])
+    sf = _law(fs, ls[S_THETA], ls[S_OMEGA], ls[S_TAUREAC], p, limit, f_qvel, f_ctrl, idx[FOLLOWER_SIDE])
+    sl = _law(ls, fs[S_THETA], fs[S_OMEGA], fs[S_TAUREAC], p, limit, l_qvel, l_ctrl, idx[LEADER_SIDE])
     return max(sf, sl)
 
 
 @njit(cache=True)
-def policy_step(st, p, limit, tau_step, noise, f_qpos, f_qm, f_bias, f_ctrl, ref_theta, ref_tau, idx):
+def policy_step(st, p, limit, tau_step, noise, f_qpos, f_qvel, f_qm, f_bias, f_ctrl, ref_theta, ref_tau, idx):
     """One 2 ms step of the follower against a given leader response (angle rad, reaction torque N*m).
 
     The leader side's velocity is the same pseudo-derivative of the given angle."""
@@ -202,7 +218,7 @@ def policy_step(st, p, limit, tau_step, noise, f_qpos, f_qm, f_bias, f_ctrl, ref
         ls[S_OMEGA, i] = (ls[S_OMEGA, i] + gv * (ref_theta[i] - ls[S_THETA, i])) / (1.0 + gv * dt)
         ls[S_THETA, i] = ref_theta[i]
         ls[S_TAUREAC, i] = ref_tau[i]
-    return _law(fs, ls[S_THETA], ls[S_OMEGA], ls[S_TAUREAC], p, limit, f_ctrl, idx[FOLLOWER_SIDE])
+    return _law(fs, ls[S_THETA], ls[S_OMEGA], ls[S_TAUREAC], p, limit, f_qvel, f_ctrl, idx[FOLLOWER_SIDE])
 
 
 @njit(cache=True)
@@ -290,6 +306,7 @@ class BilateralLaw:
         p[P_DT] = self.dt
         p[P_RES] = 2.0 * np.pi / params.encoder_counts if params.encoder_counts else 0.0
         p[P_SCHED] = 1.0 if params.nominal_inertia == "scheduled" else 0.0
+        p[P_W0] = params.no_load_speed
         self._p = p
         self._limit = follower.torque_limit.copy()
         self._tau_step = follower.torque_step.copy() if params.torque_quantisation else np.zeros(N_AXES)
@@ -299,11 +316,11 @@ class BilateralLaw:
         self._rng = np.random.default_rng(params.seed)
         self._saturated = False
         fd = follower.data
-        self._f = (fd.qpos, fd.qM, fd.qfrc_bias, fd.ctrl)  # views, fixed for the data's lifetime
+        self._f = (fd.qpos, fd.qvel, fd.qM, fd.qfrc_bias, fd.ctrl)  # views, fixed for the data's lifetime
         self._l = None
         if leader is not None:
             ld = leader.data
-            self._l = (ld.qpos, ld.qM, ld.qfrc_bias, ld.ctrl)
+            self._l = (ld.qpos, ld.qvel, ld.qM, ld.qfrc_bias, ld.ctrl)
 
     # signals of the latest step ([2, 8] views: row 0 follower, row 1 leader)
     @property
@@ -325,10 +342,10 @@ class BilateralLaw:
     def reset(self) -> None:
         """Rest state at the arms' current poses (data must be forwarded); leader response = follower's
         when there is no leader arm."""
-        fq, fm, fb, _ = self._f
+        fq, _, fm, fb, _ = self._f
         _reset_side(self.state[FOLLOWER_SIDE], self._p, self._tau_step, fq, fm, fb, self._limit, self._idx[0])
         if self._l is not None:
-            lq, lm, lb, _ = self._l
+            lq, _, lm, lb, _ = self._l
             _reset_side(self.state[LEADER_SIDE], self._p, self._tau_step, lq, lm, lb, self._limit, self._idx[1])
         else:
             self.state[LEADER_SIDE] = 0.0
@@ -343,16 +360,16 @@ class BilateralLaw:
     def step_teleop(self) -> None:
         """Both arms: torques written to the follower's and the leader's ctrl."""
         self._draw_noise()
-        fq, fm, fb, fc = self._f
-        lq, lm, lb, lc = self._l
-        if teleop_step(self.state, self._p, self._limit, self._tau_step, self._noise, fq, fm, fb, fc, lq, lm, lb, lc, self._idx):
+        fq, fv, fm, fb, fc = self._f
+        lq, lv, lm, lb, lc = self._l
+        if teleop_step(self.state, self._p, self._limit, self._tau_step, self._noise, fq, fv, fm, fb, fc, lq, lv, lm, lb, lc, self._idx):
             self._saturated = True
 
     def step_policy(self, ref_theta: np.ndarray, ref_tau: np.ndarray) -> None:
         """Follower only, against a leader response: angles (rad) [8], reaction torques (N*m) [8]."""
         self._draw_noise()
-        fq, fm, fb, fc = self._f
-        if policy_step(self.state, self._p, self._limit, self._tau_step, self._noise, fq, fm, fb, fc, ref_theta, ref_tau, self._idx):
+        fq, fv, fm, fb, fc = self._f
+        if policy_step(self.state, self._p, self._limit, self._tau_step, self._noise, fq, fv, fm, fb, fc, ref_theta, ref_tau, self._idx):
             self._saturated = True
 
     def pop_saturated(self) -> bool:

@@ -102,15 +102,19 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def remove_stale_tmp(folder: str | os.PathLike) -> list[Path]:
-    """Delete temporaries in `folder` left by processes that no longer run; returns what was removed."""
+def remove_stale_tmp(folder: str | os.PathLike, *, any_owner: bool = False) -> list[Path]:
+    """Delete temporaries in `folder` left by processes that no longer run; returns what was removed.
+
+    `any_owner`: delete every temporary, whatever process made it (for a caller holding a lock
+    that excludes all other writers of `folder`; a killed, not yet reaped process still looks alive).
+    """
     folder = Path(folder)
     removed = []
     if not folder.is_dir():
         return removed
     for entry in folder.iterdir():
         m = _TMP.match(entry.name)
-        if m and int(m.group(1)) != os.getpid() and not _alive(int(m.group(1))):
+        if m and (any_owner or (int(m.group(1)) != os.getpid() and not _alive(int(m.group(1))))):
             _remove(entry)
             removed.append(entry)
     return removed

@@ -208,7 +208,7 @@ class EpisodeWriter:
             else:
                 atomic_write_json(path, self.meta)
             self.episodes_dir.mkdir(parents=True, exist_ok=True)
-            remove_stale_tmp(self.episodes_dir)
+            remove_stale_tmp(self.episodes_dir, any_owner=True)  # the lock excludes other writers
         except BaseException:
             self.close()
             raise

@@ -69,6 +69,7 @@ class TaskEnv(ManipulationEnv):
     """
 
     task_name: str = ""
+    required_keys: tuple[str, ...] = ("control_period", "max_duration", "placement_noise")
 
     def __init__(
         self,
@@ -84,6 +85,10 @@ class TaskEnv(ManipulationEnv):
         renderer: str = "mjviewer",
     ):
         task = load_task_cfg(self.task_name) if task_cfg is None else dict(task_cfg)
+        missing = [k for k in self.required_keys if k not in task]
+        if missing:
+            name = type(self).__name__
+            raise ValueError(f"task config for {name} lacks {missing} (see conf/task/{self.task_name}.yaml)")
         self.task_cfg = task
         self.control_period = float(task["control_period"] if control_period is None else control_period)
         self.max_duration = float(task["max_duration"])
@@ -153,15 +158,13 @@ class TaskEnv(ManipulationEnv):
 
     def _setup_references(self):
         super()._setup_references()
-        m = self.sim.model._model
+        m = self.sim.model
         gripper = self.robots[0].gripper["right"]
-        self._gripper_geom_mask = np.zeros(m.ngeom, dtype=bool)
-        self._gripper_geom_mask[[self.sim.model.geom_name2id(g) for g in gripper.contact_geoms]] = True
-        self._finger_qpos = self.sim.model.get_joint_qpos_addr(gripper.joints[0])
+        self._gripper_geoms = frozenset(m.geom_name2id(g) for g in gripper.contact_geoms)
+        self._finger_qpos = m.get_joint_qpos_addr(gripper.joints[0])
         if self.item is not None:
-            self._item_qpos = self.sim.model.get_joint_qpos_addr(self.item.joints[0])
-            self._item_geom_mask = np.zeros(m.ngeom, dtype=bool)
-            self._item_geom_mask[[self.sim.model.geom_name2id(g) for g in self.item.contact_geoms]] = True
+            self._item_qpos = m.get_joint_qpos_addr(self.item.joints[0])
+            self._item_geoms = frozenset(m.geom_name2id(g) for g in self.item.contact_geoms)
 
     def _setup_observables(self):
         observables = super()._setup_observables()
@@ -272,7 +275,7 @@ class TaskEnv(ManipulationEnv):
     def item_pose(self) -> np.ndarray:
         """[7] pose of the task object: centre (m) + quaternion (w, x, y, z)."""
         a = self._item_qpos[0]
-        return self.sim.data.qpos[a : a + 7].copy()
+        return self.sim.data._data.qpos[a : a + 7].copy()
 
     def object_poses(self) -> dict[str, np.ndarray]:
         """Poses [7] of the free task objects by name ({} for motion-only tasks)."""
@@ -284,14 +287,16 @@ class TaskEnv(ManipulationEnv):
 
     def _item_contacts(self) -> tuple[bool, bool]:
         """(touching the gripper, touching anything else) for the item, from the current contacts."""
-        d = self.sim.data._data
-        if d.ncon == 0:
-            return False, False
-        g = d.contact.geom  # [ncon, 2] geom ids
-        first = self._item_geom_mask[g[:, 0]]
-        other = np.where(first, g[:, 1], g[:, 0])[first | self._item_geom_mask[g[:, 1]]]
-        grip = self._gripper_geom_mask[other]
-        return bool(grip.any()), bool(grip.size > np.count_nonzero(grip))
+        touching = supported = False
+        item, grip = self._item_geoms, self._gripper_geoms
+        for g1, g2 in self.sim.data._data.contact.geom.tolist():  # a few to a few tens of pairs
+            other = g2 if g1 in item else g1 if g2 in item else None
+            if other is not None:
+                if other in grip:
+                    touching = True
+                else:
+                    supported = True
+        return touching, supported
 
     def _track(self) -> None:
         """Trial bookkeeping every TRACK_PERIOD (gripper touch, free flight, displacement)."""

@@ -67,7 +67,8 @@ def released(state: ObjectState) -> bool:
 
 
 def success(state: ObjectState, tilt_limit: float) -> bool:
-    """Object in the target, upright within `tilt_limit` (rad), released."""
+    """Object in the target, upright within `tilt_limit` (rad), released. Judged on the state
+    alone: an object that slipped out but landed upright in the target counts."""
     return state.in_target and tilt(state.quat) <= tilt_limit and released(state)
 
 

@@ -45,9 +45,10 @@ def make_torchrl_env(
     seed: int,
     control_period: float | None = None,
     obs_signals: Sequence[str] = (keys.POS, keys.TORQUE),
+    render: bool = False,
 ):
     """The TorchRL env over `make_env(...)` (see ssm_imitation.envs.torchrl_env.TaskTorchRLEnv)."""
     from ssm_imitation.envs.torchrl_env import TaskTorchRLEnv
 
-    env = make_env(task_cfg, bilateral_cfg, seed=seed, control_period=control_period)
+    env = make_env(task_cfg, bilateral_cfg, seed=seed, control_period=control_period, render=render)
     return TaskTorchRLEnv(env, obs_signals=obs_signals, seed=seed)

@@ -14,6 +14,8 @@ from ssm_imitation.envs.base import RESTING_TOLERANCE, TaskEnv
 from ssm_imitation.envs.detect import inside_box
 from ssm_imitation.envs.paths import task_asset
 
+OBJECT_KEYS = (*TaskEnv.required_keys, "object_pos", "tilt_limit", "release_angle")  # object tasks' config
+
 
 def _free_object(task: str, filename: str, name: str) -> MujocoXMLObject:
     return MujocoXMLObject(str(task_asset(task, filename)), name=name, joints="default", obj_type="all")
@@ -46,6 +48,7 @@ class CupPlacing(TaskEnv):
     """
 
     task_name = "cup_placing"
+    required_keys = (*OBJECT_KEYS, "target_pos")
 
     def _load_objects(self):
         self.item_name = "cup"
@@ -76,6 +79,7 @@ class CaseLoading(TaskEnv):
     """
 
     task_name = "case_loading"
+    required_keys = (*OBJECT_KEYS, "case_pos")
 
     def _load_objects(self):
         self.item_name = "box"

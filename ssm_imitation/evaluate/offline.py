@@ -4,7 +4,8 @@ The model reads each test demo's follower `observation` and predicts the leader'
 torques `horizon` steps ahead; the error is taken against the recording on every step that has a
 target. As in the paper's Table I the RMSE joins angles (rad) and torques (N*m) in one number
 (the 16 channels together, physical units); it is also given for angles and torques apart and on
-normalised signals (the training loss's scale). Each is the mean +/- sample std over test trials.
+normalised signals (the training loss's scale). Each is the mean +/- sample std over test trials
+(std None for a single trial).
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ PREDICTION_PNG = "figures/offline_prediction.png"
 
 def _stats(per_trial: list[float]) -> dict:
     a = np.asarray(per_trial, dtype=float)
-    return {"mean": float(a.mean()), "std": float(a.std(ddof=1)) if a.size > 1 else 0.0,
+    return {"mean": float(a.mean()), "std": float(a.std(ddof=1)) if a.size > 1 else None,
             "per_trial": [float(x) for x in a]}
 
 

@@ -28,6 +28,7 @@ from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.envs import Compose, InitTracker, SerialEnv, TransformedEnv
 from tqdm import tqdm
 
+from ssm_imitation.data.atomic import atomic_write_json, atomic_write_text
 from ssm_imitation.evaluate import metrics as M
 from ssm_imitation.evaluate.lpf import LowPassFilter
 from ssm_imitation.evaluate.online_report import (
@@ -37,14 +38,14 @@ from ssm_imitation.evaluate.online_report import (
     write_records,
     write_video,
 )
-from ssm_imitation.data.atomic import atomic_write_json, atomic_write_text
-from ssm_imitation.keys import ACTION, DONE, FOLLOWER, N_AXES, NEXT, POS
+from ssm_imitation.keys import ACTION, DONE, FOLLOWER, LEADER, N_AXES, NEXT, OBJECTS, POS
 from ssm_imitation.seeding import derive_seed
 
 log = logging.getLogger(__name__)
 
 UP_DOWN_TASKS = ("up_down_repetitive", "up_down_twice")
 OUT_DIR = "online"  # sub-folder of the run folder
+JOINT_LIMIT_MARGIN = 0.01  # rad: a follower angle this close to its range counts as at the joint limit
 
 
 # ---------------------------------------------------------------- configuration
@@ -116,13 +117,14 @@ def make_policy_env(cfg: DictConfig, period_s: float, seed: int = 0, render: boo
     action is held ("hold") or interpolated ("interpolate") over the period. `render` builds the
     offscreen renderer (for the video).
     """
-    from ssm_imitation.envs.factory import make_env  # first: registers robot and controller
-    from ssm_imitation.envs.torchrl_env import TaskTorchRLEnv
+    from ssm_imitation.envs.factory import make_torchrl_env  # first: registers robot and controller
     from ssm_imitation.control.reference import PolicyReference
 
-    task_env = make_env(cfg.task, cfg.bilateral, seed=seed, control_period=period_s, render=render)
-    task_env.robots[0].composite_controller.set_reference(PolicyReference(str(cfg.bilateral.policy_reference), period_s))
-    return TaskTorchRLEnv(task_env, obs_signals=tuple(cfg.collect.obs_signals), seed=seed)
+    env = make_torchrl_env(cfg.task, cfg.bilateral, seed=seed, control_period=period_s,
+                           obs_signals=tuple(cfg.collect.obs_signals), render=render)
+    reference = PolicyReference(str(cfg.bilateral.policy_reference), period_s)
+    env.task_env.robots[0].composite_controller.set_reference(reference)  # kept across resets
+    return env
 
 
 def with_policy_transforms(base, actor: TimedModule) -> TransformedEnv:
@@ -167,6 +169,10 @@ class Trial:
     follower: np.ndarray
     success: bool | None  # None: the task has no success criterion (up-down motions)
     failure_kind: str | None
+    saturated: bool  # some axis hit its torque limit
+    at_joint_limit: bool  # some arm joint came within JOINT_LIMIT_MARGIN of its range
+    placement_mm: float | None  # object placement error at the start: distance (mm) on the table
+                                # from its nominal place (None without objects)
 
 
 def _outcome(task_env) -> tuple[bool | None, str | None]:
@@ -198,40 +204,52 @@ def run_trials(env: TransformedEnv, actor: TimedModule, seeds: list[int], max_st
             data = env.rollout(max_steps, actor, callback=callback, break_when_any_done=True)[None]
     if frames is not None:  # rollout calls back after every step but the last
         frames.append(_frame(subs[0], camera))
+    spec = env.action_spec
+    low = spec.low.reshape(-1, 2 * N_AXES)[0, M.ARM].double().numpy()  # joint ranges (rad)
+    high = spec.high.reshape(-1, 2 * N_AXES)[0, M.ARM].double().numpy()
     trials = []
     for i, (sub, s) in enumerate(zip(subs, seeds)):
         d = data[i]
         done = d[NEXT, DONE].reshape(-1)
         n = int(done.nonzero()[0, 0]) + 1 if done.any() else len(done)
+        follower = d[NEXT, FOLLOWER, POS][:n].double().numpy()
+        arm = follower[:, M.ARM]
         success, kind = _outcome(sub)
+        nominal = sub.anchors()
+        offsets = [float(np.linalg.norm(d[OBJECTS, name][0, :2].double().numpy() - nominal[name][:2])) * 1e3
+                   for name in sub.object_poses() if name in nominal]
         trials.append(Trial(
-            index=first_index + i, seed=int(s),
-            reference=d[ACTION][:n].double().numpy(),
-            follower=d[NEXT, FOLLOWER, POS][:n].double().numpy(),
-            success=success, failure_kind=kind))
+            index=first_index + i, seed=int(s), reference=d[ACTION][:n].double().numpy(), follower=follower,
+            success=success, failure_kind=kind, saturated=bool(sub.saturated),
+            at_joint_limit=bool(((arm < low + JOINT_LIMIT_MARGIN) | (arm > high - JOINT_LIMIT_MARGIN)).any()),
+            placement_mm=max(offsets) if offsets else None))
     return trials
 
 
 # ---------------------------------------------------------------- metrics per trial and summary
 
 
+MIN_STEPS = 10  # smoothness and stop metrics need at least this many steps (the FFT, 1 s of stillness)
+
+
 def trial_record(trial: Trial, dt: float, cutoff_hz: float, demos_pos: list[np.ndarray] | None,
                  updown: M.UpDownAxis | None) -> dict:
-    """The per-trial metrics (plain JSON values)."""
-    ref_pos = trial.reference[:, :N_AXES]
-    rec = {
+    """The per-trial metrics (plain JSON values); smoothness is None for a trial under MIN_STEPS."""
+    ref_arm, fol_arm = trial.reference[:, M.ARM], trial.follower[:, M.ARM]
+    long = len(trial.reference) >= MIN_STEPS
+    return {
         "trial": trial.index, "seed": trial.seed, "success": trial.success, "failure_kind": trial.failure_kind,
+        "placement_mm": trial.placement_mm, "saturated": trial.saturated, "at_joint_limit": trial.at_joint_limit,
         "steps": len(trial.reference), "duration_s": round(len(trial.reference) * dt, 6),
-        "jerk_reference": M.mean_squared_jerk(ref_pos[:, M.ARM], dt),
-        "jerk_follower": M.mean_squared_jerk(trial.follower[:, M.ARM], dt),
-        "hf_share_reference": M.high_frequency_share(ref_pos[:, M.ARM], dt, cutoff_hz),
-        "hf_share_follower": M.high_frequency_share(trial.follower[:, M.ARM], dt, cutoff_hz),
-        "tracking_rms": M.tracking_error(ref_pos, trial.follower),
+        "jerk_reference": M.mean_squared_jerk(ref_arm, dt) if long else None,
+        "jerk_follower": M.mean_squared_jerk(fol_arm, dt) if long else None,
+        "hf_share_reference": M.high_frequency_share(ref_arm, dt, cutoff_hz) if long else None,
+        "hf_share_follower": M.high_frequency_share(fol_arm, dt, cutoff_hz) if long else None,
+        "tracking_rms": M.tracking_error(trial.reference[:, :N_AXES], trial.follower),
         "trajectory_rms": M.trajectory_error(trial.follower, demos_pos) if demos_pos else None,
         "cycles": updown.cycles(trial.follower) if updown is not None else None,
-        "stops_after_two": updown.stops_after(trial.follower, dt) if updown is not None else None,
+        "stops_after_two": updown.stops_after(trial.follower, dt) if updown is not None and long else None,
     }
-    return rec
 
 
 def _mean(records: list[dict], key: str):
@@ -248,8 +266,10 @@ def summarize(records: list[dict], cutoff_hz: float) -> dict:
     out = {"trials": n, "successes": k, "success_rate": None if k is None else k / n,
            "success_ci95": None if k is None else list(M.wilson_interval(k, n)),
            "failures": M.failure_tally([r["failure_kind"] for r in records]), "hf_cutoff_hz": cutoff_hz}
-    for key in ("jerk_reference", "jerk_follower", "hf_share_reference", "hf_share_follower",
-                "tracking_rms", "trajectory_rms", "stops_after_two"):
+    placements = [r["placement_mm"] for r in records if r["placement_mm"] is not None]
+    out["placement_mm_max"] = max(placements) if placements else None
+    for key in ("saturated", "at_joint_limit", "jerk_reference", "jerk_follower", "hf_share_reference",
+                "hf_share_follower", "tracking_rms", "trajectory_rms", "stops_after_two"):
         out[key] = _mean(records, key)
     return out
 
@@ -271,7 +291,7 @@ def _demo_references(cfg: DictConfig, demos) -> tuple[list[np.ndarray] | None, M
         return None, None, {}
     eps = demos.episodes("test") or demos.episodes("all")
     period = float(demos.meta["task"]["control_period"])
-    leader = [e[("leader", POS)].double().numpy()[:, M.ARM] for e in eps]
+    leader = [e[(LEADER, POS)].double().numpy()[:, M.ARM] for e in eps]
     cutoff = float(cfg.evaluate.hf_cutoff_hz)
     baseline = {"demo_jerk_reference": float(np.mean([M.mean_squared_jerk(x, period) for x in leader])),
                 "demo_hf_share_reference": float(np.mean([M.high_frequency_share(x, period, cutoff) for x in leader]))}
@@ -311,7 +331,9 @@ def evaluate_online(cfg: DictConfig, policy: TensorDictModuleBase, run_dir, demo
     _check_seeds_disjoint(seeds, demos)
     demos_pos, updown, baseline = _demo_references(cfg, demos)
     max_steps = int(math.ceil(float(cfg.task.max_duration) / period - 1e-9))
-    batch = max(1, min(int(ev.batch), len(seeds)))
+    if int(ev.batch) < 1:
+        raise ValueError(f"evaluate.batch must be >= 1 (trials side by side), got {ev.batch}")
+    batch = min(int(ev.batch), len(seeds))
 
     policy.eval()
     actor = make_actor(policy, ev.lpf_tau, period)

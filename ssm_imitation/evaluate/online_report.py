@@ -43,6 +43,21 @@ def success_table(rows: Sequence[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def success_table_from_runs(run_dirs: Sequence[Path]) -> str:
+    """`success_table` of several run folders (a sweep), read from their `online/summary.json`."""
+    import json
+
+    rows = []
+    for d in run_dirs:
+        path = Path(d) / "online" / "summary.json"
+        if not path.is_file():
+            raise FileNotFoundError(f"{path} missing: run the evaluate_online stage for {d}")
+        s = json.loads(path.read_text())
+        rows.append({"label": s["label"], "task": s["task"], "trials": s["trials"],
+                     "successes": "-" if s["successes"] is None else s["successes"]})
+    return success_table(rows)
+
+
 def _fmt(x) -> str:
     if x is None:
         return "-"
@@ -69,6 +84,9 @@ def details_table(summary: dict) -> str:
 
 # Summary keys (means over trials) and their table labels, with units.
 METRIC_LABELS = {
+    "placement_mm_max": "largest object placement error (mm)",
+    "saturated": "share of trials with torque saturation",
+    "at_joint_limit": "share of trials reaching a joint limit",
     "jerk_reference": "mean squared jerk, commanded reference (rad^2/s^6)",
     "jerk_follower": "mean squared jerk, follower (rad^2/s^6)",
     "hf_share_reference": "power share above cut-off, commanded reference",
@@ -150,7 +168,10 @@ def write_video(path: Path, frames: list[np.ndarray], fps: float) -> Path:
     try:
         for f in frames:
             writer.write(cv2.cvtColor(np.ascontiguousarray(f), cv2.COLOR_RGB2BGR))
-    finally:
         writer.release()
-    os.replace(tmp, path)
+        os.replace(tmp, path)
+    except BaseException:
+        writer.release()
+        tmp.unlink(missing_ok=True)
+        raise
     return path

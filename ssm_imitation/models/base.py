@@ -94,20 +94,17 @@ class Encoder(TensorDictModuleBase):
                  for k, (shape, dtype) in self.state_spec().items()}
         return TensorDictPrimer(Composite(specs), expand_specs=True)
 
-    def initial_state(self, batch: int) -> dict[str, torch.Tensor]:
-        """Zero state for `batch` elements (the start of an episode)."""
-        return {k: torch.zeros(batch, *shape, dtype=dtype or self.float_dtype)
-                for k, (shape, dtype) in self.state_spec().items()}
-
     def _read_state(self, td: TensorDictBase, lead: tuple[int, ...], batch: int) -> dict[str, torch.Tensor]:
-        state = self.initial_state(batch)
-        for k, (shape, _) in self.state_spec().items():
+        state = {}
+        for k, (shape, dtype) in self.state_spec().items():
             value = td.get(k, None)
+            dtype = dtype or self.float_dtype
             if value is None:
+                state[k] = torch.zeros(batch, *shape, dtype=dtype)
                 continue
             if tuple(value.shape[len(lead):]) != tuple(shape):
                 raise ValueError(f"state {k!r} has shape {list(value.shape)}, expected batch {list(lead)} + {list(shape)}")
-            state[k] = value.reshape(batch, *shape).to(state[k].dtype)
+            state[k] = value.reshape(batch, *shape).to(dtype)
         return state
 
     def forward(self, td: TensorDictBase) -> TensorDictBase:

@@ -100,8 +100,12 @@ class MambaBlock(nn.Module):
         """Causal depthwise conv that sees no input from before a reset; also the next conv state."""
         nb, nt, _ = x.shape
         k = self.d_conv
+        conv0 = conv0 * (~reset[:, 0]).to(x.dtype)[:, None, None]
         ext = torch.cat([conv0.transpose(1, 2), x], dim=1)  # [B, K-1+T, C]
-        win = ext.unfold(1, k, 1)  # [B, T, C, K]: window t holds inputs t-K+1 .. t
+        win = ext.unfold(1, k, 1)  # [B, T, C, K] view: window t holds inputs t-K+1 .. t
+        if not bool(reset[:, 1:].any()):  # resets at t = 0 only (conv0 zeroed above): one conv1d
+            return F.conv1d(ext.transpose(1, 2), self.conv1d.weight, self.conv1d.bias,
+                            groups=self.d_inner).transpose(1, 2), win[..., 1:]
         t_idx = torch.arange(nt)
         seg_start = torch.where(reset, t_idx, -k).cummax(dim=1).values  # last reset at or before t
         src = t_idx[:, None] - (k - 1) + torch.arange(k)  # [T, K] time of each tap
@@ -143,7 +147,7 @@ class Mamba(Encoder):
                                     for _ in range(self.n_blocks))
         self.head = nn.Sequential(nn.Linear(d_model, d_model), nn.Dropout(dropout), nn.Linear(d_model, d_model),
                                   nn.Dropout(dropout), nn.Linear(d_model, self.act_dim))
-        self._np_cache = (None, None)
+        self._np_cache = None
 
     def state_spec(self):
         return {MAMBA_SSM: ((self.n_blocks, self.d_inner, self.d_state), None),
@@ -165,21 +169,30 @@ class Mamba(Encoder):
         return y, {MAMBA_SSM: h, MAMBA_CONV: c}
 
     # -- lean step for control loops ----------------------------------------------------
-    def _numpy_weights(self):
-        """Numpy views (shared memory) of the weights, rebuilt only when a tensor is replaced."""
-        tensors = [self.inp.weight, self.inp.bias]
-        for blk in self.blocks:
-            tensors += [blk.in_proj.weight, blk.conv1d.weight, blk.conv1d.bias, blk.x_proj.weight, blk.dt_proj.weight,
-                        blk.dt_proj.bias, blk.A_log if hasattr(blk, "A_log") else blk.A_fixed, blk.D, blk.out_proj.weight]
-        tensors += [m.weight for m in self.head if isinstance(m, nn.Linear)]
-        tensors += [m.bias for m in self.head if isinstance(m, nn.Linear)]
-        key = tuple(t.data_ptr() for t in tensors)
-        if self._np_cache[0] != key:
-            views = [t.detach().numpy() for t in tensors]
-            self._np_cache = (key, views)
-        return self._np_cache[1]
+    def _numpy_weights(self) -> list:
+        """Numpy views (shared memory) of the weights, so step() always sees the current values.
 
-    @torch.inference_mode()
+        Rebuilt after `.to()`/`.double()` (`_apply`) and `load_state_dict`, which may replace tensors.
+        """
+        if self._np_cache is None:
+            tensors = [self.inp.weight, self.inp.bias]
+            for blk in self.blocks:
+                tensors += [blk.in_proj.weight, blk.conv1d.weight[:, 0, :], blk.conv1d.bias, blk.x_proj.weight,
+                            blk.dt_proj.weight, blk.dt_proj.bias, blk.A_log if hasattr(blk, "A_log") else blk.A_fixed,
+                            blk.D, blk.out_proj.weight]
+            linears = [m for m in self.head if isinstance(m, nn.Linear)]
+            tensors += [m.weight for m in linears] + [m.bias for m in linears]
+            self._np_cache = [t.detach().numpy() for t in tensors]
+        return self._np_cache
+
+    def _apply(self, fn, *args, **kwargs):
+        self._np_cache = None
+        return super()._apply(fn, *args, **kwargs)
+
+    def _load_from_state_dict(self, *args, **kwargs):
+        self._np_cache = None
+        return super()._load_from_state_dict(*args, **kwargs)
+
     def step(self, x: torch.Tensor, ssm: torch.Tensor, conv: torch.Tensor, reset: torch.Tensor | None = None):
         """One control step on normalised inputs, no autograd, eval semantics (no dropout).
 
@@ -187,7 +200,7 @@ class Mamba(Encoder):
         [B, n_blocks, d_inner, d_conv - 1], reset [B] bool (None = no reset). Returns the
         normalised action [B, act] and the next ssm and conv states (new tensors).
         """
-        w = self._numpy_weights()
+        w = self._numpy_weights()  # numpy only from here: no autograd graph is built
         xn = x.detach().numpy()
         h_in, c_in = ssm.detach().numpy(), conv.detach().numpy()
         h_out, c_out = np.empty_like(h_in), np.empty_like(c_in)
@@ -196,7 +209,7 @@ class Mamba(Encoder):
         for i, blk in enumerate(self.blocks):
             in_w, conv_w, conv_b, x_w, dt_w, dt_b, a, d_skip, out_w = w[2 + 9 * i: 11 + 9 * i]
             a = -np.exp(a) if hasattr(blk, "A_log") else a
-            _block_step(u, in_w, conv_w[:, 0, :], conv_b, x_w, dt_w, dt_b, a, d_skip, out_w, h_in[:, i], c_in[:, i],
+            _block_step(u, in_w, conv_w, conv_b, x_w, dt_w, dt_b, a, d_skip, out_w, h_in[:, i], c_in[:, i],
                         rs, blk.gmlp, h_out[:, i], c_out[:, i])
         ws, bs = w[-6:-3], w[-3:]
         y = ((u @ ws[0].T + bs[0]) @ ws[1].T + bs[1]) @ ws[2].T + bs[2]

@@ -2,8 +2,8 @@
 
 Per channel (batch b, inner channel d, state axis n), with z = delta * A:
 
-    Abar = exp(z),   Bbar = (delta A)^-1 (exp(delta A) - 1) delta B = delta * phi(z) * B,
-    phi(z) = expm1(z) / z  (-> 1 as z -> 0, evaluated by its series there),
+    Abar = exp(z),   Bbar = (delta A)^-1 (exp(delta A) - 1) delta B = expm1(z) / A * B,
+    (= delta phi(z) B with phi(z) = expm1(z)/z -> 1: no 0/0 as delta A -> 0 for A != 0),
     h_t = Abar_t * h_{t-1} * (1 - reset_t) + Bbar_t * x_t,   y_t = sum_n C_t[n] h_t[n].
 
 This is the exact ZOH of the paper, not Mamba's Euler shortcut Bbar = delta * B. `reset_t`
@@ -25,93 +25,99 @@ import torch
 if "NUMBA_THREADING_LAYER" not in os.environ:  # workqueue threads sleep when idle; OpenMP's spin
     numba.config.THREADING_LAYER = "workqueue"
 
-_SMALL = 1e-3  # |z| below which phi = expm1(z)/z uses its Taylor series
 _SMALL_D = 0.1  # |z| below which phi'(z) uses its Taylor series (no cancellation in float32)
+_FASTMATH = {"reassoc", "contract", "arcp"}  # lets LLVM vectorise the loops over d_inner; no nnan/ninf
 
 
 @numba.njit(inline="always", cache=True)
 def _phi(z, em1):
-    """phi(z) = expm1(z)/z given em1 = expm1(z), stable at z -> 0."""
-    return 1.0 + z * (0.5 + z * (1.0 / 6.0)) if abs(z) < _SMALL else em1 / z
+    """phi(z) = expm1(z)/z given em1 = expm1(z), stable at z -> 0 (step kernel)."""
+    return 1.0 + z * (0.5 + z * (1.0 / 6.0)) if abs(z) < 1e-3 else em1 / z
 
 
-@numba.njit(inline="always", cache=True)
-def _dphi(z, em1):
-    """phi'(z) = (z e^z - expm1(z)) / z^2 given em1 = expm1(z)."""
-    if abs(z) < _SMALL_D:
-        return 0.5 + z * (1.0 / 3.0 + z * (1.0 / 8.0 + z * (1.0 / 30.0 + z * (1.0 / 144.0 + z * (1.0 / 840.0)))))
-    return (z * (em1 + 1.0) - em1) / (z * z)
-
-
-@numba.njit(parallel=True, cache=True)
-def _scan_fwd(x, delta, A, Bm, Cm, h0, reset, em1, y, hs):
-    """em1 = expm1(delta A) [B, T, d_inner, d_state] (vectorised by torch); fills y and hs."""
+@numba.njit(parallel=True, cache=True, fastmath=_FASTMATH)
+def _scan_fwd(x, inv_a, bm, cm, h0, reset, em1, y, hs):
+    """Layout with d_inner last: x [B,T,D]; inv_a = 1/A [N,D]; bm, cm [B,T,N]; h0 [B,N,D];
+    em1 = expm1(delta A) [B,T,N,D]. Bbar x = delta phi(z) B x = em1 / A * B * x. Fills y, hs."""
     nb, nt, nd = x.shape
-    nn_ = A.shape[1]
+    ns = inv_a.shape[0]
     for b in numba.prange(nb):
-        h = h0[b].copy()
+        h = np.empty((ns, nd))
+        yacc = np.empty(nd)
+        for n in range(ns):
+            for d in range(nd):
+                h[n, d] = h0[b, n, d]
         for t in range(nt):
             keep = 0.0 if reset[b, t] else 1.0
+            yacc[:] = 0.0
+            for n in range(ns):
+                bn = bm[b, t, n]
+                cn = cm[b, t, n]
+                for d in range(nd):
+                    e = em1[b, t, n, d]
+                    hn = (e + 1.0) * h[n, d] * keep + e * inv_a[n, d] * bn * x[b, t, d]
+                    h[n, d] = hn
+                    hs[b, t, n, d] = hn
+                    yacc[d] += cn * hn
             for d in range(nd):
-                dt = delta[b, t, d]
-                dtx = dt * x[b, t, d]
-                acc = 0.0
-                for n in range(nn_):
-                    z = dt * A[d, n]
-                    e = em1[b, t, d, n]
-                    hn = (e + 1.0) * h[d, n] * keep + dtx * _phi(z, e) * Bm[b, t, n]
-                    h[d, n] = hn
-                    hs[b, t, d, n] = hn
-                    acc += Cm[b, t, n] * hn
-                y[b, t, d] = acc
+                y[b, t, d] = yacc[d]
 
 
-@numba.njit(parallel=True, cache=True)
-def _scan_bwd(x, delta, A, Bm, Cm, h0, reset, em1, hs, dy, dhs, has_dhs, dx, ddelta, dA_b, dB, dC, dh0):
+@numba.njit(parallel=True, cache=True, fastmath=_FASTMATH)
+def _scan_bwd(x, delta, a, inv_a, bm, cm, h0, reset, em1, hs, dy, dhs, has_dhs, dx, ddelta, da_b, db, dc, dh0):
+    """Reverse pass in the layout of `_scan_fwd`; with k = Bbar/B = em1/A:
+    dk/ddelta = exp(z), dk/dA = delta^2 phi'(z), dAbar/ddelta = A exp(z), dAbar/dA = delta exp(z)."""
     nb, nt, nd = x.shape
-    nn_ = A.shape[1]
+    ns = a.shape[0]
     for b in numba.prange(nb):
-        g = np.zeros((nd, nn_))  # dL/dh_t flowing back from step t + 1
-        dAacc = np.zeros((nd, nn_))
-        dBacc = np.zeros(nn_)
-        dCacc = np.zeros(nn_)
+        g = np.zeros((ns, nd))  # dL/dh_t flowing back from step t + 1
+        da_acc = np.zeros((ns, nd))
+        gx = np.empty(nd)
+        gdt = np.empty(nd)
         for t in range(nt - 1, -1, -1):
             keep = 0.0 if reset[b, t] else 1.0
-            dBacc[:] = 0.0
-            dCacc[:] = 0.0
-            for d in range(nd):
-                dt = delta[b, t, d]
-                xv = x[b, t, d]
-                dyv = dy[b, t, d]
-                gx = 0.0
-                gdt = 0.0
-                for n in range(nn_):
-                    a = A[d, n]
-                    bv = Bm[b, t, n]
-                    hn = hs[b, t, d, n]
-                    hp = (hs[b, t - 1, d, n] if t > 0 else h0[b, d, n]) * keep
-                    gn = g[d, n] + Cm[b, t, n] * dyv
+            prev = hs[b, t - 1] if t > 0 else h0[b]
+            gx[:] = 0.0
+            gdt[:] = 0.0
+            for n in range(ns):
+                bn = bm[b, t, n]
+                cn = cm[b, t, n]
+                db_acc = 0.0
+                dc_acc = 0.0
+                for d in range(nd):
+                    dt = delta[b, t, d]
+                    xv = x[b, t, d]
+                    dyv = dy[b, t, d]
+                    an = a[n, d]
+                    hn = hs[b, t, n, d]
+                    hp = prev[n, d] * keep
+                    gn = g[n, d] + cn * dyv
                     if has_dhs:
-                        gn += dhs[b, t, d, n]
-                    dCacc[n] += hn * dyv
-                    z = dt * a
-                    e = em1[b, t, d, n]
+                        gn += dhs[b, t, n, d]
+                    dc_acc += hn * dyv
+                    e = em1[b, t, n, d]
                     ea = e + 1.0
-                    k = dt * _phi(z, e)  # Bbar / B; dk/ddt = exp(z), dk/dA = dt^2 phi'(z)
-                    gx += gn * k * bv
-                    dBacc[n] += gn * k * xv
-                    gdt += gn * (hp * ea * a + ea * bv * xv)
-                    dAacc[d, n] += gn * (hp * ea * dt + dt * dt * _dphi(z, e) * bv * xv)
-                    g[d, n] = gn * ea * keep
-                dx[b, t, d] = gx
-                ddelta[b, t, d] = gdt
-            for n in range(nn_):
-                dB[b, t, n] = dBacc[n]
-                dC[b, t, n] = dCacc[n]
-        for d in range(nd):
-            for n in range(nn_):
-                dh0[b, d, n] = g[d, n]
-                dA_b[b, d, n] = dAacc[d, n]
+                    k = e * inv_a[n, d]
+                    bx = bn * xv
+                    gx[d] += gn * k * bn
+                    db_acc += gn * k * xv
+                    gdt[d] += gn * ea * (hp * an + bx)
+                    z = dt * an
+                    if abs(z) < _SMALL_D:
+                        dphi = 0.5 + z * (1.0 / 3.0 + z * (1.0 / 8.0 + z * (1.0 / 30.0 + z * (1.0 / 144.0 + z * (1.0 / 840.0)))))
+                    else:
+                        dphi = (z * ea - e) / (z * z)
+                    da_acc[n, d] += gn * dt * (hp * ea + dt * dphi * bx)
+                    g[n, d] = gn * ea * keep
+                db[b, t, n] = db_acc
+                dc[b, t, n] = dc_acc
+            for d in range(nd):
+                dx[b, t, d] = gx[d]
+                ddelta[b, t, d] = gdt[d]
+        for n in range(ns):
+            for d in range(nd):
+                dh0[b, n, d] = g[n, d]
+                da_b[b, n, d] = da_acc[n, d]
 
 
 def _np(t: torch.Tensor) -> np.ndarray:
@@ -123,33 +129,38 @@ def _use_torch_threads() -> None:
 
 
 class _SelectiveScan(torch.autograd.Function):
+    """Tensors in the kernels' layout (d_inner last): A [N, D], h0 [B, N, D], hs [B, T, N, D]."""
+
     @staticmethod
-    def forward(ctx, x, delta, A, Bm, Cm, h0, reset):
+    def forward(ctx, x, delta, a, bm, cm, h0, reset):
         _use_torch_threads()
         nb, nt, nd = x.shape
         y = x.new_empty(nb, nt, nd)
-        hs = x.new_empty(nb, nt, nd, A.shape[1])
-        em1 = torch.expm1(delta.detach()[..., None] * A.detach())  # vectorised (SIMD) by torch
-        _scan_fwd(_np(x), _np(delta), _np(A), _np(Bm), _np(Cm), _np(h0), _np(reset), em1.numpy(), y.numpy(), hs.numpy())
-        ctx.save_for_backward(x, delta, A, Bm, Cm, h0, reset, em1, hs)
+        hs = x.new_empty(nb, nt, a.shape[0], nd)
+        a_c = a.detach().contiguous()
+        em1 = (delta.detach().contiguous()[:, :, None, :] * a_c).expm1_()  # [B, T, N, D], SIMD in torch
+        inv_a = 1.0 / a_c
+        _scan_fwd(_np(x), _np(inv_a), _np(bm), _np(cm), _np(h0), _np(reset), em1.numpy(), y.numpy(), hs.numpy())
+        ctx.save_for_backward(x, delta, a, inv_a, bm, cm, h0, reset, em1, hs)
         ctx.set_materialize_grads(False)
         return y, hs
 
     @staticmethod
     def backward(ctx, dy, dhs):
         _use_torch_threads()
-        x, delta, A, Bm, Cm, h0, reset, em1, hs = ctx.saved_tensors
+        x, delta, a, inv_a, bm, cm, h0, reset, em1, hs = ctx.saved_tensors
         if dy is None:
             dy = torch.zeros_like(x)
         has_dhs = dhs is not None
         dhs_np = _np(dhs) if has_dhs else np.zeros((1, 1, 1, 1), dtype=_np(x).dtype)
         dx, ddelta = torch.empty_like(x), torch.empty_like(delta)
-        dB, dC = torch.empty_like(Bm), torch.empty_like(Cm)
+        db, dc = torch.empty_like(bm), torch.empty_like(cm)
         dh0 = torch.empty_like(h0)
-        dA_b = x.new_empty(x.shape[0], *A.shape)
-        _scan_bwd(_np(x), _np(delta), _np(A), _np(Bm), _np(Cm), _np(h0), _np(reset), em1.numpy(), _np(hs), _np(dy), dhs_np,
-                  has_dhs, dx.numpy(), ddelta.numpy(), dA_b.numpy(), dB.numpy(), dC.numpy(), dh0.numpy())
-        return dx, ddelta, dA_b.sum(0), dB, dC, dh0, None
+        da_b = x.new_empty(x.shape[0], *a.shape)
+        _scan_bwd(_np(x), _np(delta), _np(a), _np(inv_a), _np(bm), _np(cm), _np(h0), _np(reset), em1.numpy(),
+                  _np(hs), _np(dy), dhs_np, has_dhs, dx.numpy(), ddelta.numpy(), da_b.numpy(), db.numpy(),
+                  dc.numpy(), dh0.numpy())
+        return dx, ddelta, da_b.sum(0), db, dc, dh0, None
 
 
 def selective_scan(x, delta, A, B, C, h0=None, reset=None):
@@ -158,7 +169,7 @@ def selective_scan(x, delta, A, B, C, h0=None, reset=None):
     Args:
         x: [batch, T, d_inner] SSM input u.
         delta: [batch, T, d_inner] step size (already softplus'ed, > 0).
-        A: [d_inner, d_state] diagonal state matrix (negative entries).
+        A: [d_inner, d_state] diagonal state matrix (negative entries; none may be 0).
         B, C: [batch, T, d_state] input-dependent input and output vectors.
         h0: [batch, d_inner, d_state] state before t = 0 (None = zeros).
         reset: [batch, T] bool, True zeroes the state before that step (None = no reset).
@@ -176,4 +187,7 @@ def selective_scan(x, delta, A, B, C, h0=None, reset=None):
         h0 = x.new_zeros(nb, nd, A.shape[1])
     if reset is None:
         reset = torch.zeros(nb, nt, dtype=torch.bool)
-    return _SelectiveScan.apply(x, delta, A, B, C, h0, reset.to(torch.bool))
+    if bool((A == 0).any()):
+        raise ValueError("selective_scan needs A != 0 (Bbar = expm1(delta A) / A * B)")
+    y, hs = _SelectiveScan.apply(x, delta, A.T, B, C, h0.transpose(1, 2), reset.to(torch.bool))
+    return y, hs.transpose(2, 3)

@@ -9,6 +9,7 @@ from ssm_imitation.data.atomic import atomic_write_json, atomic_write_text
 
 METRICS_FILE = "metrics.json"
 REPORT_FILE = "report.md"
+ONLINE_TABLE = "online/table.md"  # written by ssm_imitation.evaluate.online
 
 
 def read_metrics(run_dir: str | Path) -> dict:
@@ -26,7 +27,8 @@ def update_metrics(run_dir: str | Path, section: str, values: dict) -> dict:
 
 
 def _pm(stat: dict, digits: int = 3) -> str:
-    return f"{stat['mean']:.{digits}f} ± {stat['std']:.{digits}f}"
+    std = "n/a (one trial)" if stat["std"] is None else f"{stat['std']:.{digits}f}"
+    return f"{stat['mean']:.{digits}f} ± {std}"
 
 
 def _scalars(d: dict, prefix: str = "") -> list[tuple[str, str]]:
@@ -69,8 +71,13 @@ def write_report(run_dir: str | Path, metrics: dict) -> Path:
                   f"| torques (N·m) | {_pm(o['rmse_torque_nm'])} |",
                   f"| normalised | {_pm(o['rmse_normalised'])} |", ""]
     if "online" in metrics:
-        lines += ["## Closed loop", "", "| metric | value |", "|---|---|"]
-        lines += [f"| {k} | {v} |" for k, v in _scalars(metrics["online"]) if k != "key"] + [""]
+        lines += ["## Closed loop (paper Table II)", ""]
+        table = run_dir / ONLINE_TABLE
+        if table.is_file():  # the closed-loop stage's own table, with units
+            lines += [table.read_text().strip(), ""]
+        else:
+            lines += ["| metric | value |", "|---|---|"]
+            lines += [f"| {k} | {v} |" for k, v in _scalars(metrics["online"]) if k != "key"] + [""]
     figures = sorted(p.relative_to(run_dir).as_posix() for p in run_dir.rglob("*.png"))
     if figures:
         lines += ["## Figures", ""] + [f"![{Path(f).stem}]({f})" for f in figures] + [""]

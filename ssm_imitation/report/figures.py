@@ -40,7 +40,7 @@ def plot_loss_curve(history: list[dict], path: str | Path) -> Path:
 def plot_prediction(time_s: np.ndarray, recorded: np.ndarray, predicted: np.ndarray, title: str,
                     path: str | Path) -> Path:
     """Predicted against recorded leader angles (rad) and torques (N*m) [T, 16] of one demo."""
-    fig, axes = plt.subplots(N_AXES, 2, figsize=(10, 1.6 * N_AXES), sharex=True)
+    fig, axes = plt.subplots(N_AXES, 2, figsize=(10, 1.6 * N_AXES), sharex=True, layout="constrained")
     for col, (unit, offset) in enumerate((("angle (rad)", 0), ("torque (N·m)", N_AXES))):
         for row in range(N_AXES):
             ax = axes[row, col]

@@ -38,7 +38,7 @@ class LeaderArm:
         """`like`: copy the follower's physics options (timestep, integrator, solver cone, gravity,
         fluid) so both arms are integrated the same way. `contacts`: self-collision of the leader's
         links; off by default (a bare arm moved by hand in free space; joint limits still hold),
-        which halves the leader's step cost."""
+        which takes about 40% off the leader's step."""
         if LeaderArm._MODEL is None:
             LeaderArm._MODEL = _compile_bare_arm()
         self.model = copy.copy(LeaderArm._MODEL)

@@ -22,14 +22,16 @@ joint-space impedance, as a hand holding the arm does:
   torque is limited to the trial's grip moment (the person squeezes with that moment).
 * Variation per trial (seeded `rng`): an overall timing scale and a per-segment one, a random
   offset of each target within the segment's `jitter_m`, the grip moment.
-* Yielding: the operator feels the reflected contact as resistance: the leader stops while the
-  reference goes on, so the deviation of the leader's gripper site from the reference site grows
-  (the impedance torque K e is what the leader's RFOB estimates as the operator's push). When it
-  exceeds `contact.deviation_m` for `contact.dwell_s`, the person yields: stops pushing (the
-  reference becomes the leader's actual pose), pauses, then either pushes on (retries the
-  segment from where the arm is) or, on a `realign` segment (the box meets the case wall), backs
-  off upward, shifts the hand by what it sees (the held object's horizontal offset from the
-  anchor it must enter, plus a small visual error) and retries the descent.
+* Yielding, on the segments the plan marks `on_contact` (elsewhere the person pushes through,
+  e.g. the weight of a lifted cup): the operator feels the reflected contact as resistance: the
+  leader stops while the reference goes on, so the deviation of the leader's gripper site from
+  the reference site grows (the impedance torque K e is what the leader's RFOB estimates as the
+  operator's push). When it exceeds `contact.deviation_m` for `contact.dwell_s`, the person
+  yields: stops pushing (the reference becomes the leader's actual pose), pauses, then retries
+  the segment from where the arm is ("yield") or, on a "realign" segment (the box meets the case
+  wall), first backs off upward while shifting the hand by what it sees (the held object's
+  horizontal offset from the anchor it must enter, plus a small visual error) and then retries
+  the descent straight down from there. After `contact.max_retries` it pushes on.
 """
 
 from __future__ import annotations
@@ -226,19 +228,19 @@ class Operator:
         dur = seg.duration_s * self.time_scale * (1.0 + self.rng.uniform(-self.s.segment_time, self.s.segment_time))
         pos = None
         if seg.anchor is not None:
-            jitter = seg.jitter_m * self.s.path_scale
-            pos = self.anchors[seg.anchor] + np.asarray(seg.offset_m) + self.rng.uniform(-jitter, jitter, 3)
+            jitter = np.asarray(seg.jitter_m) * self.s.path_scale
+            pos = self.anchors[seg.anchor] + np.asarray(seg.offset_m) + self.rng.uniform(-jitter, jitter)
         rot = None if seg.rpy_deg is None else Rotation.from_euler("xyz", seg.rpy_deg, degrees=True).as_matrix()
         grip = seg.gripper == GRIP
         gripper = np.radians(self.s.grip_close_deg) if grip else (None if seg.gripper is None else np.radians(seg.gripper))
-        return _Move(seg.name, dur, pos, rot, gripper, grip, seg.realign)
+        return _Move(seg.name, dur, pos, rot, gripper, grip, seg.realign, watch=seg.on_contact is not None)
 
     def _start_move(self, t: float) -> None:
         """Make the next queued move the current one, starting at time t (s)."""
         if self._queue:
             self._move = self._queue.pop(0)
         else:  # the plan is over: hold the last reference
-            self._move = _Move("hold", np.inf, None, None, None, self._gripping, None, watch=False)
+            self._move = _Move("done", np.inf, None, None, None, self._gripping, None, watch=False)
         self._t0 = t
         self._build(self._move)
         self._dev_time = 0.0
@@ -351,7 +353,7 @@ class Operator:
                 shift[:2] *= self.s.max_shift_m / norm
             up = pos + shift + np.array([0.0, 0.0, self.s.backoff_m])
             inserted.append(_Move("back_off", self.s.backoff_s, up, None, None, m.grip, None, watch=False))
-            retry.pos = m.pos + shift
+            retry.pos = np.array([pos[0] + shift[0], pos[1] + shift[1], m.pos[2]])  # straight down from there
         self.events.append(OperatorEvent(float(t), "realign" if m.realign else "yield", m.name, dev, shift[:2].tolist()))
         self._queue[:0] = inserted + [retry]
         self._integral[:] = 0.0  # stop pushing

@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import logging
 import os
 from pathlib import Path
 
@@ -16,6 +17,7 @@ import numpy as np
 
 from ssm_imitation.keys import FOLLOWER, LEADER, N_AXES, POS, TIME, TORQUE
 
+log = logging.getLogger("ssm_imitation.collect")
 STILL_SEGMENTS = ("grasp", "release")  # a still at the end of each (first occurrence)
 SIGNALS_PNG = "signals.png"
 STILLS_PNG = "stills.png"
@@ -51,21 +53,22 @@ def plot_signals(demos, path: Path, n: int = 3) -> Path:
 
 def render_stills(cfg, folder: Path, meta: dict, path: Path, size: tuple[int, int] = (360, 480)) -> Path:
     """Re-simulate demonstration 0 from its seed and render the scene at its key moments."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import mujoco
 
-    from ssm_imitation.collect import Teleoperation
+    from ssm_imitation.collect import BASE_BODY, Teleoperation
 
     session = Teleoperation(cfg)
     names = [s.name for s in session.plan.segments]
     wanted = [s for s in STILL_SEGMENTS if s in names] or [names[1], names[-1]]
     model, data = session.env.sim.model._model, session.env.sim.data._data
-    cams = [model.camera(i).name for i in range(model.ncam)]
-    camera = next((c for c in ("frontview", "agentview") if c in cams), -1)
+    camera = mujoco.MjvCamera()  # a free camera on the workspace, in front of the robot and to its left
+    camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+    camera.lookat[:] = data.xpos[model.body(BASE_BODY).id] + np.array([0.22, 0.0, 0.12])
+    camera.distance, camera.azimuth, camera.elevation = 0.75, 150.0, -25.0
     frames: dict[str, tuple[float, np.ndarray]] = {}
     prev = [None]
     with mujoco.Renderer(model, *size) as renderer:
@@ -77,13 +80,17 @@ def render_stills(cfg, folder: Path, meta: dict, path: Path, size: tuple[int, in
             prev[0] = operator.segment
 
         episode = meta["episodes"][0]
-        session.run(0, int(episode["seed"]), on_period=on_period)
+        at = session.run(int(episode["seed"]), on_period=on_period)
+        for name in wanted:  # a segment the recording ended in (episode cut at task.max_duration)
+            if name not in frames:
+                renderer.update_scene(data, camera=camera)
+                frames[name] = ((at.td.batch_size[0] - 1) * session.period, renderer.render().copy())
     fig, axes = plt.subplots(1, len(wanted), figsize=(5 * len(wanted), 4))
     for ax, name in zip(np.atleast_1d(axes), wanted):
         if name in frames:
             t, img = frames[name]
             ax.imshow(img)
-            ax.set_title(f"end of {name} (t = {t:.1f} s)")
+            ax.set_title(f"{name} (t = {t:.1f} s)")
         ax.axis("off")
     fig.suptitle(f"{meta['task']['name']}: demonstration 0")
     fig.tight_layout()
@@ -93,14 +100,23 @@ def render_stills(cfg, folder: Path, meta: dict, path: Path, size: tuple[int, in
 
 
 def save_pictures(cfg, folder: Path, meta: dict) -> list[Path]:
-    """Both pictures of the set in `folder` (written via a temporary name, then renamed)."""
+    """Both pictures of the set in `folder` (written via a temporary name, then renamed).
+
+    Without an OpenGL context (MUJOCO_GL must be set, e.g. to egl, before mujoco is first
+    imported) the stills are skipped with a warning; the signal plot is always made."""
+    import mujoco
+
     from ssm_imitation.data import load_demos
 
     out = []
-    for name, make in ((STILLS_PNG, lambda p: render_stills(cfg, folder, meta, p)),
-                       (SIGNALS_PNG, lambda p: plot_signals(load_demos(folder), p))):
+    for name, make in ((SIGNALS_PNG, lambda p: plot_signals(load_demos(folder), p)),
+                       (STILLS_PNG, lambda p: render_stills(cfg, folder, meta, p))):
         tmp = folder / f".{name}.{os.getpid()}.tmp.png"
-        make(tmp)
+        try:
+            make(tmp)
+        except mujoco.FatalError as e:
+            log.warning("no %s: offscreen rendering failed (%s); set MUJOCO_GL=egl before importing mujoco", name, e)
+            continue
         os.replace(tmp, folder / name)
         out.append(folder / name)
     return out

@@ -5,9 +5,12 @@ minimum-jerk move of the gripper site to a Cartesian target (an offset in the ro
 from a named anchor: "base" or a nominal place the task env reports, e.g. "cup", "case") with an
 orientation (roll, pitch, yaw of the site in the base frame, deg), and a gripper command (finger-A
 angle in deg, or "grip": squeeze with the trial's grip moment). A `repeat` item repeats a list of
-segments. Per segment, `jitter_m` bounds the per-trial random offset of the target (m) and
-`on_contact: realign` makes the operator back off and shift toward `realign.anchor` when the
-carried object `realign.object` meets an obstacle (case loading).
+segments. Per segment, `jitter_m` bounds the per-trial random offset of the target (m; one number for all
+axes or [x, y, z]); `on_contact` says what the operator does when it feels an obstacle during
+the segment: `yield` (stop pushing, pause, retry from where the arm is) or `realign` (also back
+off and shift so that the carried object `realign.object` lines up with `realign.anchor`, as
+when the box meets the case wall). Without it the operator pushes through (e.g. the weight of a
+lifted cup).
 
     rpy_deg: [0, 180, 0]           # default site orientation
     segments:
@@ -28,6 +31,7 @@ import yaml
 from ssm_imitation.envs.paths import tasks_dir
 
 GRIP = "grip"
+ON_CONTACT = ("yield", "realign")
 _SEGMENT_KEYS = {"name", "duration_s", "to", "rpy_deg", "gripper", "jitter_m", "on_contact", "realign"}
 _TARGET_KEYS = {"anchor", "offset_m"}
 
@@ -46,8 +50,9 @@ class Segment:
     offset_m: tuple[float, float, float]
     rpy_deg: tuple[float, float, float] | None  # site orientation at the end (deg); None: keep
     gripper: float | str | None  # finger-A target (deg), "grip", or None: keep
-    jitter_m: float  # per-trial random target offset bound (m), each axis
-    realign: tuple[str, str] | None  # (carried object, anchor to align it with) or None
+    jitter_m: tuple[float, float, float]  # per-trial random target offset bound (m), per axis
+    on_contact: str | None  # "yield", "realign" or None (push through)
+    realign: tuple[str, str] | None  # (carried object, anchor to align it with) for "realign"
 
 
 @dataclass(frozen=True)
@@ -142,19 +147,23 @@ def _segment(item: dict, at: str) -> Segment:
     if grip is not None and grip != GRIP and not isinstance(grip, (int, float)):
         raise PlanError(f"{at}: gripper is an angle (deg) or {GRIP!r}, got {grip!r}")
     jitter = item.get("jitter_m", 0.0)
-    if not isinstance(jitter, (int, float)) or jitter < 0:
+    jitter = (jitter,) * 3 if isinstance(jitter, (int, float)) else _vec3(jitter, f"{at}: jitter_m")
+    if min(jitter) < 0:
         raise PlanError(f"{at}: jitter_m must be >= 0 (m)")
-    realign = None
-    if item.get("on_contact") is not None:
-        if item["on_contact"] != "realign":
-            raise PlanError(f"{at}: on_contact must be 'realign'")
+    realign, on_contact = None, item.get("on_contact")
+    if on_contact not in (None, *ON_CONTACT):
+        raise PlanError(f"{at}: on_contact must be one of {ON_CONTACT}, got {on_contact!r}")
+    if on_contact is not None and anchor is None:
+        raise PlanError(f"{at}: on_contact needs a 'to' target (a move)")
+    if on_contact == "realign":
         r = item.get("realign")
-        if not isinstance(r, dict) or set(r) != {"object", "anchor"} or anchor is None:
-            raise PlanError(f"{at}: on_contact: realign needs a 'to' target and realign: {{object: NAME, anchor: NAME}}")
+        if not isinstance(r, dict) or set(r) != {"object", "anchor"}:
+            raise PlanError(f"{at}: on_contact: realign needs realign: {{object: NAME, anchor: NAME}}")
         realign = (str(r["object"]), str(r["anchor"]))
     elif "realign" in item:
         raise PlanError(f"{at}: 'realign' given without on_contact: realign")
-    return Segment(name, float(dur), anchor, offset, rpy, float(grip) if isinstance(grip, (int, float)) else grip, float(jitter), realign)
+    return Segment(name, float(dur), anchor, offset, rpy, float(grip) if isinstance(grip, (int, float)) else grip,
+                   tuple(float(j) for j in jitter), on_contact, realign)
 
 
 def _vec3(v: object, at: str) -> tuple[float, float, float]:

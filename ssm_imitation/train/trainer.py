@@ -43,7 +43,7 @@ log = logging.getLogger(__name__)
 STD_FLOOR = 1e-4  # smallest normalisation std, in the channel's unit (rad or N*m): constant channels
 LOSS_CSV = "loss_curve.csv"
 LOSS_PNG = "figures/loss_curve.png"
-# Config subtrees that decide what a training run computes (data.root is where, not what).
+# Config subtrees that decide what a training run computes (data.root and train.checkpoint_every do not).
 TRAIN_KEY_GROUPS = ("seed", "task", "collect", "bilateral", "data", "model", "window", "a_init", "train")
 
 
@@ -91,6 +91,7 @@ def train_key(cfg: DictConfig) -> str:
              for k in TRAIN_KEY_GROUPS if k in cfg}
     if isinstance(parts.get("data"), dict):
         parts["data"] = {k: v for k, v in parts["data"].items() if k != "root"}
+    parts["train"] = {k: v for k, v in parts["train"].items() if k != "checkpoint_every"}
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:16]
 
 

@@ -8,14 +8,14 @@
 rpy_deg: [0, 180, 90]
 segments:
   - {name: approach, duration_s: 2.0, to: {anchor: box, offset_m: [0.0, 0.0, 0.14]}, gripper: 45, jitter_m: 0.01}
-  - {name: descend, duration_s: 1.2, to: {anchor: box, offset_m: [0.0, 0.0, 0.062]}, jitter_m: 0.002}
+  - {name: descend, duration_s: 1.2, to: {anchor: box, offset_m: [0.0, 0.0, 0.062]}, jitter_m: 0.002, on_contact: yield}
   - {name: grasp, duration_s: 0.8, gripper: grip}
   - {name: lift, duration_s: 1.4, to: {anchor: box, offset_m: [0.0, 0.0, 0.15]}, jitter_m: 0.005}
   - {name: transfer, duration_s: 2.2, to: {anchor: case, offset_m: [0.0, 0.0, 0.145]}, jitter_m: 0.004}
   - name: insert
     duration_s: 2.0
     to: {anchor: case, offset_m: [0.0, 0.0, 0.064]}
-    jitter_m: 0.004          # the person's aim over the case: off by up to 4 mm per axis
+    jitter_m: [0.010, 0.005, 0.001]  # the person's aim over the case: off by up to 10 mm along it, 5 mm across
     on_contact: realign
     realign: {object: box, anchor: case}
   - {name: release, duration_s: 0.8, gripper: 60}

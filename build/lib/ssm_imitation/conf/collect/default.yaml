@@ -1,0 +1,40 @@
+# Demonstration collection by bilateral teleoperation with the simulated operator.
+n_demos: 24     # demonstrations kept (successful ones)
+n_train: 18     # of which train; the rest are test
+obs_signals: [pos, torque]  # follower signals concatenated into `observation`, in order (pos rad, vel rad/s, torque N*m; 8 each)
+max_attempts: 5     # attempts (new seed each) per demonstration before the collection fails
+settle_s: 0.3       # s recorded after the operator's plan is done (objects come to rest)
+pictures: true      # signals.png and stills.png in the dataset folder
+
+# The simulated person at the leader arm (ssm_imitation/teleop/operator.py), per axis 1-7 + gripper.
+# Impedance: the pair of arms under bilateral control moves like twice the nominal inertia
+# (2 J ~ 0.10 0.14 0.07 0.08 0.026 0.026 0.025 0.025 kg*m^2 at working poses). The stiffness puts
+# the hand's natural frequency near 2.5 Hz (sqrt(K / 2J) ~ 14-20 rad/s), the band of voluntary arm
+# movement; on the shoulder and elbow it is a hand stiffness of ~300-500 N/m at the 0.3 m lever
+# (human arm, posture and slow reaching: Mussa-Ivaldi et al. 1985, Burdet et al. 2001), on the
+# wrist ~5-10 N*m/rad (human wrist). Damping ~0.7 of critical. The slow integral term is the
+# person noticing a persistent offset (joint friction, 0.2 N*m per joint on each arm) and pushing
+# harder.
+operator:
+  stiffness: [30.0, 40.0, 20.0, 25.0, 8.0, 8.0, 6.0, 6.0]   # N*m/rad
+  damping: [2.4, 3.3, 1.6, 2.0, 0.6, 0.6, 0.5, 0.5]         # N*m*s/rad
+  feedforward: 1.0        # fraction of the felt inertia (2 J / Kf) in the person's internal model of the arm
+  integral_time_s: 0.3    # s, time constant of the persistent-offset correction (arm axes)
+  integral_max: [0.8, 1.2, 0.8, 0.8, 0.6, 0.6, 0.6, 0.0]   # N*m, bound of that correction per axis
+  max_torque: [4.0, 8.0, 4.0, 4.0, 2.0, 2.0, 2.0, 3.0]     # N*m, human effort bound per axis
+  grip_moment: [2.2, 2.8]  # N*m, per-trial range of the squeeze on the gripper (both fingers' friction, 0.8 each, plus the grip)
+  grip_close_deg: -5.0     # deg, gripper reference while squeezing (below any contact angle)
+  ik_dt: 0.1               # s, sampling of the Cartesian path for IK (splined to 2 ms)
+  variation:               # per trial
+    time_scale: 0.05       # +- fraction of all durations
+    segment_time: 0.05     # +- fraction of each segment's duration
+    path_scale: 1.0        # multiplier on the plans' jitter_m (per-target offset bound, m)
+  contact:                 # yielding to the felt contact
+    deviation_m: 0.012     # m, site deviation from the reference felt as an obstacle
+    dwell_s: 0.04          # s, how long it must last
+    pause_s: [0.2, 0.5]    # s, pause after yielding (uniform)
+    backoff_m: 0.02        # m, upward back-off before a realigned retry
+    backoff_s: 0.6         # s, duration of the back-off
+    max_retries: 3         # corrections per segment, then the operator pushes on
+    realign_noise_m: 0.001 # m, std of the visual error of the realignment
+    max_shift_m: 0.01      # m, largest horizontal correction per retry

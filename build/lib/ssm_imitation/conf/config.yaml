@@ -1,0 +1,25 @@
+# Main config. `model` is chosen on the command line: python -m ssm_imitation +model=mamba
+defaults:
+  - task: case_loading
+  - window: w20
+  - a_init: learned
+  - bilateral: default
+  - data: default
+  - collect: default
+  - train: default
+  - evaluate: default
+  - _self_
+  - scale: paper
+
+seed: 0
+# Stages run in this order; each is skipped when its output exists for the same config.
+stages: [collect, train, evaluate_offline, evaluate_online, report]
+
+hydra:
+  run:
+    dir: outputs/${task.name}/${hydra:runtime.choices.model}_${window.name}/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}_${hydra:runtime.choices.model}_${task.name}_${window.name}
+  job:
+    chdir: false

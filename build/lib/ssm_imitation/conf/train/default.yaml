@@ -1,0 +1,10 @@
+# Offline behaviour cloning (truncated BPTT, MSE on normalised signals, AdamW).
+epochs: 200            # passes over the fitting demos
+batch_size: 6          # demos (episodes) per batch, padded to the longest, loss masked
+lr: 1.0e-3             # AdamW learning rate (paper)
+weight_decay: 0.01     # AdamW decoupled weight decay (torch's default)
+grad_clip: 1.0         # max global gradient norm per step; null = off
+horizon: 1             # predict the leader this many model steps ahead (1 = 100 ms)
+val_fraction: 0.17     # share of the training demos held out for model selection (18 -> 3)
+checkpoint_every: 10   # epochs between resumable checkpoints (train_state.pt, model.safetensors)
+num_threads: 1         # torch CPU threads per run (these small models run fastest on 1; parallel runs do not fight); null = torch's default

@@ -1,0 +1,3 @@
+# Whole episodes: recurrent models see each episode at once, the Transformer the whole episode.
+name: full
+length: null

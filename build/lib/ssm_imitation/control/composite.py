@@ -1,0 +1,218 @@
+"""robosuite composite controller "BILATERAL": the follower side of four-channel bilateral control.
+
+Its one part controller (`BilateralJointController`, body part "right") runs at every 2 ms substep
+(robosuite calls `robot.control` once per substep) and drives the 8 axes by torque: joints 1-7 and
+gripper finger A; finger B follows through the gripper's equality constraint.
+
+    ctrl = env.robots[0].composite_controller
+    ctrl.set_reference(LeaderReference(LeaderArm(), operator))   # teleoperation, or
+    ctrl.set_reference(PolicyReference("hold"))                   # env.step(action[16]) feeds it
+    ctrl.signals()    # {("follower"|"leader", "pos"|"vel"|"torque"): [8]} at the latest substep
+    ctrl.saturated()  # any axis at its torque limit since the last call
+
+The env action (16 values: leader angles rad [8], leader torques N*m [8]) goes to the reference's
+`set` when it is a `PolicyReference` (the default one, in the config's `policy_reference` mode) and
+is ignored under teleoperation. The reference survives
+env resets (robosuite rebuilds the controller on reset; the robot hands the reference over).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import mujoco
+import numpy as np
+from robosuite.controllers.composite.composite_controller import CompositeController, register_composite_controller
+
+from ssm_imitation.control.bilateral import ArmBinding, BilateralLaw, BilateralParams
+from ssm_imitation.control.reference import LeaderReference, PolicyReference
+from ssm_imitation.keys import FOLLOWER, LEADER, N_AXES, POS, TORQUE, VEL
+
+NAME = "BILATERAL"
+PART = "right"
+
+
+def controller_config(bilateral_cfg: Mapping | None = None) -> dict:
+    """robosuite composite-controller config for BILATERAL from the `bilateral` config subtree
+    (None: conf/bilateral/default.yaml). Pass as `robosuite.make(..., controller_configs=...)`."""
+    if bilateral_cfg is None:
+        from omegaconf import OmegaConf
+
+        from ssm_imitation.config import conf_dir
+
+        bilateral_cfg = OmegaConf.load(conf_dir() / "bilateral" / "default.yaml")
+    if hasattr(bilateral_cfg, "_get_node"):  # DictConfig
+        from omegaconf import OmegaConf
+
+        bilateral_cfg = OmegaConf.to_container(bilateral_cfg, resolve=True)
+    params = dict(bilateral_cfg)
+    BilateralParams.from_config(params)  # validate now, with a clear error
+    return {
+        "type": NAME,
+        "composite_controller_specific_configs": params,
+        "body_parts": {PART: {"type": NAME, "gripper": {"type": NAME}}},
+    }
+
+
+class BilateralJointController:
+    """Part controller: the follower's 8 axes under the bilateral law against a reference source."""
+
+    def __init__(self, sim, joint_ids, actuator_ids, mimic_joint_id, params: BilateralParams, policy_mode: str = "hold"):
+        self.sim = sim
+        self.model, self.data = sim.model._model, sim.data._data
+        self.dt = float(self.model.opt.timestep)
+        self.params = params
+        self.binding = ArmBinding.from_ids(self.model, self.data, joint_ids, actuator_ids, mimic_joint_id)
+        self.qpos_index = self.binding.index[0].copy()
+        self.reference: LeaderReference | PolicyReference = PolicyReference(policy_mode)
+        self.law = self._make_law()
+        self.step_count = 0
+        self._synced = False
+
+    @property
+    def control_dim(self) -> int:
+        return 2 * N_AXES
+
+    @property
+    def time(self) -> float:
+        """Seconds since the last reset (substeps * timestep)."""
+        return self.step_count * self.dt
+
+    def _make_law(self) -> BilateralLaw:
+        leader = None
+        if isinstance(self.reference, LeaderReference):
+            leader = self.reference.leader.binding()
+        return BilateralLaw(self.params, self.binding, leader, self.dt)
+
+    def set_reference(self, source: LeaderReference | PolicyReference) -> None:
+        if not isinstance(source, (LeaderReference, PolicyReference)):
+            raise TypeError(f"reference must be a LeaderReference or PolicyReference, got {type(source).__name__}")
+        if isinstance(source, LeaderReference) and abs(source.leader.dt - self.dt) > 1e-12:
+            raise ValueError(f"leader timestep {source.leader.dt} s differs from the follower's {self.dt} s")
+        self.reference = source
+        self.law = self._make_law()
+        self._synced = False
+
+    def sync(self) -> None:
+        """Start the law and the reference at the follower's current state (the leader at rest at
+        the follower's pose). Runs by itself at the first substep after a reset."""
+        mujoco.mj_forward(self.model, self.data)  # mass matrix and bias forces at this state
+        q0 = self.data.qpos[self.qpos_index]
+        self.reference.reset(q0)
+        self.law.reset()
+        self._synced = True
+
+    def reset_goal(self) -> None:
+        self.step_count = 0
+        self._synced = False
+
+    def set_goal(self, action: np.ndarray) -> None:
+        if isinstance(self.reference, PolicyReference):
+            if not self._synced:
+                self.sync()
+            self.reference.set(action, self.time)
+
+    def run_controller(self) -> None:
+        """One substep: the sim's data must be at step1 (or forward) of the current state."""
+        if not self._synced:
+            self.sync()
+        t = self.time
+        ref = self.reference
+        if isinstance(ref, LeaderReference):
+            ref.begin()
+            self.law.step_teleop()
+            ref.advance(t)
+        else:
+            r = ref.sample(t)
+            self.law.step_policy(r[:N_AXES], r[N_AXES:])
+        self.step_count += 1
+
+
+@register_composite_controller
+class BilateralCompositeController(CompositeController):
+    """Composite controller "BILATERAL" (see the module docstring)."""
+
+    name = NAME
+
+    def _init_controllers(self):
+        arm_cfg = self.part_controller_config[PART]
+        grip_cfg = self.part_controller_config.get(f"{PART}_gripper")
+        if grip_cfg is None:
+            raise ValueError("BILATERAL needs the CRANE-X7 gripper (axis 8 = finger A)")
+        model = self.sim.model._model
+        joints = list(arm_cfg["joint_indexes"]["joints"]) + [grip_cfg["joint_indexes"]["joints"][0]]
+        arm_acts = [model.actuator(n).id for n in self.robot_model.arm_actuators]
+        acts = arm_acts + [grip_cfg["joint_indexes"]["actuators"][0]]
+        mimic = grip_cfg["joint_indexes"]["joints"][1]
+        cfg = self.composite_controller_specific_config or {}
+        params = BilateralParams.from_config(cfg or None)
+        part = BilateralJointController(self.sim, joints, acts, mimic, params, cfg.get("policy_reference", "hold"))
+        self.part_controllers[PART] = part
+        jr = model.jnt_range[joints]
+        lim = part.binding.torque_limit
+        low, high = np.concatenate([jr[:, 0], -lim]), np.concatenate([jr[:, 1], lim])
+        low.setflags(write=False)
+        high.setflags(write=False)
+        self._limits = (low, high)
+
+    @property
+    def part(self) -> BilateralJointController:
+        return self.part_controllers[PART]
+
+    def setup_action_split_idx(self):
+        self._action_split_indexes[PART] = (0, 2 * N_AXES)
+
+    def set_goal(self, all_action):
+        self.part.set_goal(all_action)
+
+    def reset(self):
+        self.part.reset_goal()
+
+    def update_state(self):
+        pass  # joint space: no end-effector origin to track
+
+    def run_controller(self, enabled_parts=None):
+        self.part.run_controller()
+        return {}
+
+    @property
+    def action_limits(self):
+        """Leader angles: the joint ranges (rad); leader torques: the actuator limits (N*m). Constant,
+        computed once (robosuite reads it at every substep)."""
+        return self._limits
+
+    # --- the API the collector and the evaluation use ---
+    @property
+    def reference(self):
+        return self.part.reference
+
+    @property
+    def time(self) -> float:
+        return self.part.time
+
+    def set_reference(self, source) -> None:
+        """Attach a `LeaderReference` (teleoperation) or a `PolicyReference` (autonomous)."""
+        self.part.set_reference(source)
+
+    def sync(self) -> None:
+        self.part.sync()
+
+    def signals(self) -> dict[tuple[str, str], np.ndarray]:
+        """Angles (rad), velocities (rad/s) and RFOB reaction torques (N*m) [8] of both sides at the
+        latest substep (copies). Under a policy, the leader's are the reference's."""
+        law = self.part.law
+        th, om, re = law.theta, law.omega, law.reaction
+        out = {}
+        for row, side in ((0, FOLLOWER), (1, LEADER)):
+            out[(side, POS)] = th[row].copy()
+            out[(side, VEL)] = om[row].copy()
+            out[(side, TORQUE)] = re[row].copy()
+        return out
+
+    def motor_torque(self) -> np.ndarray:
+        """Follower motor torques (N*m) [8] applied at the latest substep."""
+        return self.part.law.motor_torque[0].copy()
+
+    def saturated(self) -> bool:
+        """True if any axis hit its torque limit since the last call."""
+        return self.part.law.pop_saturated()

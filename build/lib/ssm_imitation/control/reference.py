@@ -1,0 +1,105 @@
+"""Reference sources for the follower: the leader arm (teleoperation) or a policy's action."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Protocol
+
+import numpy as np
+
+from ssm_imitation.keys import N_AXES
+
+if TYPE_CHECKING:
+    from ssm_imitation.robot.leader import LeaderArm
+
+
+class Operator(Protocol):
+    def torque(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Torque (N*m, [8]) the person applies to the leader's axes at time t (s), given its state
+        (q rad, qd rad/s: views into the leader's data, copy them to keep them)."""
+
+
+class LeaderReference:
+    """Teleoperation: every 2 ms the operator's torque plus the bilateral torque drive the leader,
+    which is stepped in lockstep with the follower."""
+
+    def __init__(self, leader: LeaderArm, operator: Operator):
+        if not callable(getattr(operator, "torque", None)):
+            raise TypeError(f"operator must have torque(t, q, qd) -> [8] N*m, got {type(operator).__name__}")
+        self.leader = leader
+        self.operator = operator
+        self.operator_torque = np.zeros(N_AXES)  # N*m, the last torque applied by the operator
+
+    def reset(self, q0: np.ndarray) -> None:
+        """Leader at rest at the follower's pose `q0` (rad, [8])."""
+        self.leader.reset(q0)
+        self.operator_torque[:] = 0.0
+
+    def begin(self) -> None:
+        """Before the law: the leader's mass matrix and bias forces at its current state."""
+        self.leader.begin_step()
+
+    def advance(self, t: float) -> None:
+        """After the law wrote the leader's bilateral torque: apply the operator's torque and step."""
+        tau = self.operator.torque(t, self.leader.q, self.leader.qd)
+        self.operator_torque[:] = tau
+        self.leader.step(self.operator_torque)
+
+
+class PolicyReference:
+    """Autonomous execution: the policy's action (leader angles rad [8], leader torques N*m [8]) once
+    per control period, held ("hold") or linearly interpolated ("interpolate") in between.
+
+    Interpolation runs from the reference value at the time of `set` to the new action over one
+    control period (`period` s, or the time between the last two `set` calls when None)."""
+
+    MODES = ("hold", "interpolate")
+
+    def __init__(self, mode: str = "hold", period: float | None = None):
+        if mode not in self.MODES:
+            raise ValueError(f"PolicyReference mode must be one of {self.MODES}, got {mode!r}")
+        if period is not None and not period > 0:
+            raise ValueError(f"period must be positive (s), got {period!r}")
+        self.mode = mode
+        self.period = period
+        self._start = np.zeros(2 * N_AXES)
+        self._target = np.zeros(2 * N_AXES)
+        self._now = np.zeros(2 * N_AXES)
+        self._t_set = 0.0
+        self._t_last: float | None = None
+        self._span = 0.0
+
+    def reset(self, q0: np.ndarray) -> None:
+        """Hold the follower's pose `q0` (rad, [8]) with zero torque until the first action."""
+        self._target[:N_AXES] = q0
+        self._target[N_AXES:] = 0.0
+        self._start[:] = self._target
+        self._now[:] = self._target
+        self._t_last = None
+        self._span = 0.0
+
+    def set(self, action: np.ndarray, t: float) -> None:
+        """New action at time t (s): leader angles (rad) [8] then leader torques (N*m) [8]."""
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (2 * N_AXES,) or not np.all(np.isfinite(a)):
+            raise ValueError(f"policy action must be {2 * N_AXES} finite values (angles rad, torques N*m), got shape {a.shape}")
+        if self.mode == "interpolate":
+            self._start[:] = self._value(t)
+            period = self.period if self.period is not None else (t - self._t_last if self._t_last is not None else 0.0)
+            self._span = max(period, 0.0)
+        self._target[:] = a
+        self._t_set = t
+        self._t_last = t
+
+    def _value(self, t: float) -> np.ndarray:
+        if self.mode == "hold" or self._span <= 0.0:
+            self._now[:] = self._target
+        else:
+            s = min(max((t - self._t_set) / self._span, 0.0), 1.0)
+            np.subtract(self._target, self._start, out=self._now)
+            self._now *= s
+            self._now += self._start
+        return self._now
+
+    def sample(self, t: float) -> np.ndarray:
+        """Leader response at time t (s): a [16] view (angles rad, torques N*m), valid until the next call."""
+        return self._value(t)

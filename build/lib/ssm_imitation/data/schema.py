@@ -1,0 +1,171 @@
+"""The on-disk schema of a demonstration set and its checks.
+
+One step holds (keys from `ssm_imitation.keys`, all float32 unless said):
+
+| key | shape | meaning |
+|---|---|---|
+| EPISODE | [] int64 | episode index |
+| TIME | [1] | s since episode start, k * task.control_period |
+| (FOLLOWER/LEADER, POS/VEL/TORQUE) | [8] | rad, rad/s, N*m |
+| OBSERVATION | [8 * len(obs_signals)] | follower signals `collect.obs_signals`, concatenated in order |
+| IS_INIT | [1] bool | True at the first step only |
+| (NEXT, DONE), (NEXT, TRUNCATED) | [1] bool | done at the last step only; truncated implies done |
+| (OBJECTS, name) | [7] | object pose: pos (m) + quaternion (w, x, y, z) |
+
+Any other key is rejected: the schema is the contract, a new key is added here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import torch
+from tensordict import TensorDictBase
+
+from ssm_imitation.keys import (
+    DONE,
+    EPISODE,
+    FOLLOWER,
+    IS_INIT,
+    LEADER,
+    N_AXES,
+    NEXT,
+    OBJECTS,
+    OBSERVATION,
+    SIGNALS,
+    TIME,
+    TRUNCATED,
+)
+
+SCHEMA_VERSION = 1
+POSE_DIM = 7  # pos (m) + quaternion (w, x, y, z)
+TIME_TOL_S = 1e-4  # allowed |time - k * control_period| (s)
+
+
+class DatasetError(ValueError):
+    """A demonstration set (or an episode written to one) does not match its schema or metadata."""
+
+
+def key_name(key) -> str:
+    """Readable name of a (nested) key, e.g. 'follower/pos'."""
+    return "/".join(key) if isinstance(key, tuple) else str(key)
+
+
+def step_schema(obs_signals: Sequence[str], object_names: Sequence[str]) -> dict:
+    """{key: (feature shape, dtype)} of one step, for the given observation signals and objects."""
+    obs_signals = list(obs_signals)
+    unknown = [s for s in obs_signals if s not in SIGNALS]
+    if not obs_signals or unknown:
+        raise DatasetError(f"obs_signals {obs_signals} must be a non-empty list of {SIGNALS}")
+    schema = {
+        EPISODE: ((), torch.int64),
+        TIME: ((1,), torch.float32),
+        OBSERVATION: ((N_AXES * len(obs_signals),), torch.float32),
+        IS_INIT: ((1,), torch.bool),
+        (NEXT, DONE): ((1,), torch.bool),
+        (NEXT, TRUNCATED): ((1,), torch.bool),
+    }
+    for side in (FOLLOWER, LEADER):
+        for sig in SIGNALS:
+            schema[(side, sig)] = ((N_AXES,), torch.float32)
+    for name in object_names:
+        schema[(OBJECTS, name)] = ((POSE_DIM,), torch.float32)
+    return schema
+
+
+def object_names(td: TensorDictBase) -> list[str]:
+    """Names of the objects whose poses `td` holds (sorted)."""
+    if OBJECTS not in td.keys():
+        return []
+    objects = td.get(OBJECTS)
+    if not isinstance(objects, TensorDictBase):
+        raise DatasetError(f"{OBJECTS!r} must hold one [7] pose per object name, got a tensor {list(objects.shape)}")
+    return sorted(objects.keys())
+
+
+def check_layout(td: TensorDictBase, obs_signals: Sequence[str], objects: Sequence[str], where: str) -> None:
+    """Raise DatasetError unless `td` (batch [N]) has exactly the schema's keys, shapes and dtypes."""
+    if td.batch_dims != 1:
+        raise DatasetError(f"{where}: batch size must be [T], got {list(td.batch_size)}")
+    schema = step_schema(obs_signals, objects)
+    present = set(td.keys(include_nested=True, leaves_only=True))
+    missing = [key_name(k) for k in schema if k not in present]
+    extra = sorted(key_name(k) for k in present if k not in schema)
+    if missing or extra:
+        raise DatasetError(f"{where}: keys do not match the schema (missing {missing}, unexpected {extra})")
+    n = td.batch_size[0]
+    for key, (shape, dtype) in schema.items():
+        t = td.get(key)
+        if tuple(t.shape) != (n, *shape) or t.dtype != dtype:
+            raise DatasetError(
+                f"{where}: {key_name(key)} is {list(t.shape)} {t.dtype}, expected {[n, *shape]} {dtype}"
+            )
+
+
+def observation_from(td: TensorDictBase, obs_signals: Sequence[str]) -> torch.Tensor:
+    """The model input: follower signals `obs_signals` concatenated on the last axis ([..., 8 * k])."""
+    return torch.cat([td.get((FOLLOWER, s)) for s in obs_signals], dim=-1)
+
+
+def check_episode(td: TensorDictBase, index: int, obs_signals: Sequence[str], control_period: float,
+                  objects: Sequence[str] | None = None) -> None:
+    """Raise DatasetError unless `td` is one valid episode (batch [T], T >= 1) with index `index`.
+
+    Checks the layout, the episode index, the init/done/truncated flags, the time base
+    (k * control_period s), finite values and that OBSERVATION is made of the follower signals.
+    `objects`: the object names it must hold (None: whatever it holds).
+    """
+    where = f"episode {index}"
+    check_layout(td, obs_signals, object_names(td) if objects is None else objects, where)
+    n = td.batch_size[0]
+    if n < 1:
+        raise DatasetError(f"{where}: has no steps")
+    if not bool((td.get(EPISODE) == index).all()):
+        raise DatasetError(f"{where}: key {EPISODE!r} holds {td.get(EPISODE).unique().tolist()}, expected {index}")
+    first = torch.zeros(n, dtype=torch.bool)
+    first[0] = True
+    last = torch.zeros(n, dtype=torch.bool)
+    last[-1] = True
+    if not torch.equal(td.get(IS_INIT).squeeze(-1), first):
+        raise DatasetError(f"{where}: {IS_INIT!r} must be True at the first step only")
+    if not torch.equal(td.get((NEXT, DONE)).squeeze(-1), last):
+        raise DatasetError(f"{where}: ('next', 'done') must be True at the last step only")
+    if bool((td.get((NEXT, TRUNCATED)) & ~td.get((NEXT, DONE))).any()):
+        raise DatasetError(f"{where}: ('next', 'truncated') is set where ('next', 'done') is not")
+    expected_t = torch.arange(n, dtype=torch.float64) * float(control_period)
+    err = (td.get(TIME).squeeze(-1).double() - expected_t).abs().max().item()
+    if err > TIME_TOL_S:
+        raise DatasetError(
+            f"{where}: {TIME!r} is not k * control_period ({control_period} s); off by up to {err:.3g} s"
+        )
+    for key in td.keys(include_nested=True, leaves_only=True):
+        t = td.get(key)
+        if t.is_floating_point() and not bool(torch.isfinite(t).all()):
+            raise DatasetError(f"{where}: {key_name(key)} has non-finite values")
+    if not torch.equal(td.get(OBSERVATION), observation_from(td, obs_signals)):
+        raise DatasetError(f"{where}: {OBSERVATION!r} is not the follower signals {list(obs_signals)} concatenated")
+
+
+def check_expected(meta: Mapping, expect: Mapping, path: str = "") -> None:
+    """Raise DatasetError unless every leaf of `expect` equals the same path in `meta` (floats to 1e-9)."""
+    for k, want in expect.items():
+        where = f"{path}.{k}" if path else str(k)
+        if k not in meta:
+            raise DatasetError(f"metadata has no {where!r} (expected {want!r})")
+        have = meta[k]
+        if isinstance(want, Mapping):
+            if not isinstance(have, Mapping):
+                raise DatasetError(f"metadata {where!r} is {have!r}, expected a mapping {dict(want)!r}")
+            check_expected(have, want, where)
+        elif not _same(have, want):
+            raise DatasetError(f"metadata {where!r} is {have!r}, expected {want!r}")
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, bool) or isinstance(b, bool):
+        return a is b or a == b and type(a) is type(b)
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+        return abs(float(a) - float(b)) <= 1e-9 * max(1.0, abs(float(a)), abs(float(b)))
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    return a == b

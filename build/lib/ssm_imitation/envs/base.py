@@ -1,0 +1,336 @@
+"""`TaskEnv`: the table arena, the CRANE-X7 on it, exact control periods, and trial bookkeeping.
+
+One `env.step(action)` is one model control period (`task.control_period`, or the
+`control_period` override): at control step k it runs round((k+1) P/dt) - round(k P/dt) MuJoCo
+substeps of dt = 2 ms, so a 25 ms period (12.5 substeps) is exact on average. robosuite's own
+loop runs int(P/dt) substeps; `step` below is its loop with that count replaced. Observables are
+read once per control step (robosuite reads them every substep). Reset never recompiles the XML
+(robosuite `hard_reset=False`).
+
+Frames: world as robosuite's TableArena (table top at z = TABLE_TOP_Z); the robot base sits on
+the table top, BASE_FROM_BACK_EDGE in from the back edge, facing +x. Task positions in the task
+config are (x, y) in that base frame (m). Poses: position (m) + quaternion (w, x, y, z).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from robosuite.environments.base import REGISTERED_ENVS
+from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
+from robosuite.models.arenas import TableArena
+from robosuite.models.tasks import ManipulationTask
+from robosuite.utils.mjcf_utils import array_to_string
+from robosuite.utils.observables import Observable, sensor
+from robosuite.utils.placement_samplers import UniformRandomSampler
+
+from ssm_imitation import keys
+from ssm_imitation.envs import detect
+
+TABLE_FULL_SIZE = (0.8, 0.8, 0.05)  # table (x, y, thickness) (m)
+TABLE_TOP_Z = 0.8  # world height of the table top (m)
+BASE_FROM_BACK_EDGE = 0.06  # robot base centre from the table's back edge (m)
+TRACK_PERIOD = 0.01  # contact bookkeeping period (s), the same at every control period
+RESTING_TOLERANCE = 0.02  # |centre height - upright resting height| of an object at rest (m)
+BELOW_TABLE = 0.02  # object centre this far under the table top: it fell off (m)
+
+
+def load_task_cfg(task_name: str) -> dict:
+    """The task config conf/task/<task_name>.yaml, resolved, as a plain dict."""
+    from omegaconf import OmegaConf
+
+    from ssm_imitation.config import compose
+
+    return OmegaConf.to_container(compose([f"task={task_name}"]).task, resolve=True)
+
+
+def signal_obs_name(side: str, signal: str) -> str:
+    """robosuite observable name of one controller signal, e.g. "follower_torque"."""
+    keys.signal_key(side, signal)  # validates
+    return f"{side}_{signal}"
+
+
+def pose_obs_name(obj: str) -> str:
+    """robosuite observable name of one object's pose [7]."""
+    return f"{obj}_pose"
+
+
+class TaskEnv(ManipulationEnv):
+    """A task on the table for one CRANE-X7 under the BILATERAL controller.
+
+    Args:
+        robots: robosuite robot name ("CraneX7").
+        task_cfg: the task config (mapping with the keys of conf/task/*.yaml); None loads
+            conf/task/<task_name>.yaml.
+        control_period: model period (s) overriding task_cfg["control_period"] (e.g. 0.025).
+        controller_configs: robosuite composite controller config (the BILATERAL one).
+        seed: seed of the env's generator (object placement); `reset(seed=...)` reseeds.
+        has_offscreen_renderer: build an offscreen renderer (frames via env.sim.render).
+    Subclasses set `task_name` and, for object tasks, build `self.item` in `_load_objects`.
+    """
+
+    task_name: str = ""
+
+    def __init__(
+        self,
+        robots="CraneX7",
+        *,
+        task_cfg=None,
+        control_period: float | None = None,
+        controller_configs=None,
+        seed: int | None = None,
+        has_renderer: bool = False,
+        has_offscreen_renderer: bool = False,
+        render_camera: str = "frontview",
+        renderer: str = "mjviewer",
+    ):
+        task = load_task_cfg(self.task_name) if task_cfg is None else dict(task_cfg)
+        self.task_cfg = task
+        self.control_period = float(task["control_period"] if control_period is None else control_period)
+        self.max_duration = float(task["max_duration"])
+        if self.control_period <= 0 or self.max_duration <= 0:
+            raise ValueError(
+                f"control_period ({self.control_period} s) and max_duration ({self.max_duration} s) must be > 0"
+            )
+        self.placement_noise = float(task["placement_noise"])
+        self.base_pos = np.array([-TABLE_FULL_SIZE[0] / 2 + BASE_FROM_BACK_EDGE, 0.0, TABLE_TOP_Z])
+        self.item = None  # the task's free object (MujocoXMLObject), None for the motion-only tasks
+        self.item_name = None
+        self.placement_initializer = None
+        self.history = detect.TrialHistory()
+        super().__init__(
+            robots=robots,
+            controller_configs=controller_configs,
+            initialization_noise=None,
+            use_camera_obs=False,
+            has_renderer=has_renderer,
+            has_offscreen_renderer=has_offscreen_renderer,
+            render_camera=render_camera,
+            control_freq=1.0 / self.control_period,
+            lite_physics=True,
+            horizon=int(round(self.max_duration / self.control_period)),
+            ignore_done=False,
+            hard_reset=False,
+            renderer=renderer,
+            seed=seed,
+        )
+
+    # ----- model -----------------------------------------------------------------------------
+    def world(self, xy_base) -> np.ndarray:
+        """World point (m) on the table top at (x, y) in the robot base frame."""
+        x, y = (float(v) for v in xy_base)
+        return self.base_pos + np.array([x, y, 0.0])
+
+    def _load_objects(self) -> list:
+        """Task objects (free item and fixed fixtures, positioned); none for motion-only tasks."""
+        return []
+
+    def _load_model(self):
+        super()._load_model()
+        self.robots[0].robot_model.set_base_xpos(self.base_pos)
+        arena = TableArena(table_full_size=TABLE_FULL_SIZE, table_offset=(0.0, 0.0, TABLE_TOP_Z))
+        arena.set_origin([0, 0, 0])
+        objects = self._load_objects()
+        if self.item is not None:
+            home = self.world(self.task_cfg["object_pos"])
+            self.item_bottom = self.item.bottom_offset  # [3] body origin -> underside (m), from the MJCF
+            self.item.get_obj().set("pos", array_to_string(home - self.item_bottom))
+            half = self.placement_noise / np.sqrt(2.0)  # a square of half-side e/sqrt(2): error <= e
+            self.placement_initializer = UniformRandomSampler(
+                name="ObjectSampler",
+                mujoco_objects=self.item,
+                x_range=[-half, half],
+                y_range=[-half, half],
+                rotation=0.0,
+                ensure_object_boundary_in_range=False,
+                ensure_valid_placement=True,
+                reference_pos=home,
+                z_offset=0.0005,  # 0.5 mm drop, no initial penetration
+                rng=self.rng,
+            )
+        self.model = ManipulationTask(
+            mujoco_arena=arena, mujoco_robots=[self.robots[0].robot_model], mujoco_objects=objects
+        )
+
+    def _setup_references(self):
+        super()._setup_references()
+        m = self.sim.model._model
+        gripper = self.robots[0].gripper["right"]
+        self._gripper_geom_mask = np.zeros(m.ngeom, dtype=bool)
+        self._gripper_geom_mask[[self.sim.model.geom_name2id(g) for g in gripper.contact_geoms]] = True
+        self._finger_qpos = self.sim.model.get_joint_qpos_addr(gripper.joints[0])
+        if self.item is not None:
+            self._item_qpos = self.sim.model.get_joint_qpos_addr(self.item.joints[0])
+            self._item_geom_mask = np.zeros(m.ngeom, dtype=bool)
+            self._item_geom_mask[[self.sim.model.geom_name2id(g) for g in self.item.contact_geoms]] = True
+
+    def _setup_observables(self):
+        observables = super()._setup_observables()
+        for obs in observables.values():  # the robot's proprio: the controller signals replace them
+            obs.set_enabled(False)
+        rate = 1.0 / self.control_period
+        for side in (keys.FOLLOWER, keys.LEADER):
+            for signal in keys.SIGNALS:
+                name = signal_obs_name(side, signal)
+
+                @sensor(modality="controller")
+                def read(obs_cache, _key=(side, signal)):
+                    return np.array(self.signals()[_key])
+
+                read.__name__ = name
+                observables[name] = Observable(name=name, sensor=read, sampling_rate=rate)
+        if self.item is not None:
+            name = pose_obs_name(self.item_name)
+
+            @sensor(modality="object")
+            def pose(obs_cache):
+                return self.item_pose()
+
+            pose.__name__ = name
+            observables[name] = Observable(name=name, sensor=pose, sampling_rate=rate)
+        return observables
+
+    # ----- reset and step --------------------------------------------------------------------
+    def set_seed(self, seed: int | None) -> None:
+        """Reseed the env's generator (object placement of the following resets)."""
+        self.seed = seed
+        self.rng = np.random.default_rng(seed)
+        if self.placement_initializer is not None:
+            self.placement_initializer.rng = self.rng
+
+    def reset(self, seed: int | None = None):
+        """Start a trial; `seed` reseeds the env's generator first (same seed, same placement)."""
+        if seed is not None:
+            self.set_seed(seed)
+        return super().reset()
+
+    def _reset_internal(self):
+        super()._reset_internal()
+        if self.item is not None:
+            for pos, quat, obj in self.placement_initializer.sample().values():
+                self.sim.data.set_joint_qpos(obj.joints[0], np.concatenate([pos, quat]))
+            self._item_start = self.sim.data.qpos[self._item_qpos[0] : self._item_qpos[0] + 3].copy()
+        self.robots[0].composite_controller.sync()  # signals valid at t = 0 (sync runs mj_forward)
+        self.history = detect.TrialHistory()
+        self._substep = 0
+
+    def substeps(self, k: int) -> int:
+        """MuJoCo substeps run at control step k: round((k+1) P/dt) - round(k P/dt), halves rounded up."""
+        ratio = self.control_period / self.model_timestep
+        return int(np.floor((k + 1) * ratio + 0.5)) - int(np.floor(k * ratio + 0.5))
+
+    def step(self, action):
+        """One control period; returns robosuite's (observations, reward, done, info), info holding
+        "success" and "failure_kind" (as success() and failure_kind())."""
+        if self.done:
+            raise ValueError("executing action in terminated episode")
+        if len(action) != self.action_dim:
+            raise ValueError(f"action must have {self.action_dim} values, got {len(action)}")
+        n = self.substeps(self.timestep)
+        self.timestep += 1
+        track_every = max(1, int(round(TRACK_PERIOD / self.model_timestep)))
+        policy_step = True
+        for _ in range(n):
+            self.sim.step1()
+            self._pre_action(action, policy_step)
+            self.sim.step2()
+            policy_step = False
+            self._substep += 1
+            if self.item is not None and self._substep % track_every == 0:
+                self._track()
+        self.cur_time = self._substep * self.model_timestep
+        reward, done, info = self._post_action(action)
+        if self.viewer is not None and self.renderer != "mujoco":
+            self.viewer.update()
+        return self._get_observations(force_update=True), reward, done, info
+
+    def _pre_action(self, action, policy_step=False):
+        # One robot, action length checked once per control period in `step` (robosuite's
+        # RobotEnv._pre_action re-derives the action size at every substep).
+        self.robots[0].control(action, policy_step=policy_step)
+
+    def _post_action(self, action):
+        """Saturation flag, horizon, and the trial outcome (one contact query)."""
+        self.history.saturated |= bool(self.robots[0].composite_controller.saturated())
+        self.done = self.timestep >= self.horizon and not self.ignore_done
+        ok, why = self._outcome()
+        return float(ok), self.done, {"success": ok, "failure_kind": why}
+
+    def reward(self, action=None) -> float:
+        """1.0 when the task succeeds, else 0.0."""
+        return float(self.success())
+
+    # ----- what the trial looks like ---------------------------------------------------------
+    def signals(self) -> dict:
+        """The controller's latest signals: {(side, signal): np.ndarray[8]} (rad, rad/s, N*m)."""
+        return self.robots[0].composite_controller.signals()
+
+    @property
+    def saturated(self) -> bool:
+        """Some axis hit its torque limit during this trial."""
+        return self.history.saturated
+
+    def item_pose(self) -> np.ndarray:
+        """[7] pose of the task object: centre (m) + quaternion (w, x, y, z)."""
+        a = self._item_qpos[0]
+        return self.sim.data.qpos[a : a + 7].copy()
+
+    def object_poses(self) -> dict[str, np.ndarray]:
+        """Poses [7] of the free task objects by name ({} for motion-only tasks)."""
+        return {} if self.item is None else {self.item_name: self.item_pose()}
+
+    def anchors(self) -> dict[str, np.ndarray]:
+        """Nominal world points (m) the operator aims at (no placement noise)."""
+        return {}
+
+    def _item_contacts(self) -> tuple[bool, bool]:
+        """(touching the gripper, touching anything else) for the item, from the current contacts."""
+        d = self.sim.data._data
+        if d.ncon == 0:
+            return False, False
+        g = d.contact.geom  # [ncon, 2] geom ids
+        first = self._item_geom_mask[g[:, 0]]
+        other = np.where(first, g[:, 1], g[:, 0])[first | self._item_geom_mask[g[:, 1]]]
+        grip = self._gripper_geom_mask[other]
+        return bool(grip.any()), bool(grip.size > np.count_nonzero(grip))
+
+    def _track(self) -> None:
+        """Trial bookkeeping every TRACK_PERIOD (gripper touch, free flight, displacement)."""
+        touching, supported = self._item_contacts()
+        moved = float(np.linalg.norm(self.item_pose()[:3] - self._item_start))
+        self.history.update(self._substep * self.model_timestep, touching, supported, moved)
+
+    def _in_target(self, pos: np.ndarray) -> bool:
+        """Whether an object centre at `pos` (m, world) rests in the task's target."""
+        raise NotImplementedError
+
+    def object_state(self) -> detect.ObjectState:
+        """The item's state for the detectors, from the current simulation state."""
+        pose = self.item_pose()
+        touching, _ = self._item_contacts()
+        return detect.ObjectState(
+            pos=pose[:3],
+            quat=pose[3:],
+            in_target=self._in_target(pose[:3]),
+            touching_gripper=touching,
+            fingers_open=bool(self.sim.data.qpos[self._finger_qpos] >= self.task_cfg["release_angle"]),
+        )
+
+    def _outcome(self) -> tuple[bool, str | None]:
+        """(success, failure kind) at the current state; see success() and failure_kind()."""
+        if self.item is None:
+            return False, ("saturation" if self.history.saturated else None)
+        state, limit = self.object_state(), self.task_cfg["tilt_limit"]
+        below = bool(state.pos[2] < TABLE_TOP_Z - BELOW_TABLE)
+        return detect.success(state, limit), detect.failure_kind(state, self.history, limit, below)
+
+    def success(self) -> bool:
+        """Object in the target, upright, released (never for the motion-only tasks)."""
+        return self._outcome()[0]
+
+    def failure_kind(self) -> str | None:
+        """Why the trial failed if it ended now (detect.FAILURE_KINDS), None on success. Motion-only
+        tasks have no success criterion: "saturation" if a torque limit was hit, else None."""
+        return self._outcome()[1]
+
+
+REGISTERED_ENVS.pop(TaskEnv.__name__)  # a base class, not a task (robosuite registers every env class)

@@ -1,0 +1,92 @@
+"""Success and failure detection: pure geometry on object poses and contact flags.
+
+Poses are world frame: position (m) and quaternion (w, x, y, z). The env classes gather the
+inputs from the simulation; these functions hold the rules, so a test can check them directly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+FAILURE_KINDS = ("dropped", "tipped", "outside", "not_released", "timeout", "saturation")
+DROP_AIRBORNE_TIME = 0.08  # free flight after a gripper touch that counts as a drop (s): a 3 cm fall
+MOVED_DISTANCE = 0.02  # displacement from the initial place that counts as "moved" (m)
+
+
+def tilt(quat_wxyz: np.ndarray) -> float:
+    """Angle (rad) between the body's z axis and the world's z axis."""
+    w, x, y, z = np.asarray(quat_wxyz, dtype=float) / np.linalg.norm(quat_wxyz)
+    return float(np.arccos(np.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0)))
+
+
+def inside_box(point: np.ndarray, centre: np.ndarray, half_size: np.ndarray) -> bool:
+    """Whether `point` lies in the world-axis-aligned box `centre` +- `half_size` (m, any dims)."""
+    return bool(np.all(np.abs(np.asarray(point) - np.asarray(centre)) <= np.asarray(half_size)))
+
+
+@dataclass
+class ObjectState:
+    """What the detectors need to know about the task object at one instant."""
+
+    pos: np.ndarray  # [3] centre (m), world
+    quat: np.ndarray  # [4] (w, x, y, z)
+    in_target: bool  # centre where the task wants it, resting there (task rule)
+    touching_gripper: bool  # any contact between a gripper geom and the object
+    fingers_open: bool  # finger A at least task.release_angle open
+
+
+@dataclass
+class TrialHistory:
+    """What happened earlier in the trial; the env calls `update` at a fixed period while it runs."""
+
+    dropped: bool = False  # the object flew free for DROP_AIRBORNE_TIME after a gripper touch
+    moved: bool = False  # the object left its initial place by more than MOVED_DISTANCE
+    saturated: bool = False  # some axis hit its torque limit
+    touched: bool = False  # the gripper has touched the object
+    airborne_since: float | None = None  # time (s) the object lost all contacts after a touch
+
+    def update(self, t: float, touching_gripper: bool, supported: bool, displacement: float) -> None:
+        """Record one sample at time `t` (s): contacts with the gripper / anything else, and the
+        distance (m) of the object from where the trial placed it. Releasing an object just above
+        its support is not a drop: it lands before DROP_AIRBORNE_TIME."""
+        self.touched |= touching_gripper
+        if touching_gripper or supported or not self.touched:
+            self.airborne_since = None
+        elif self.airborne_since is None:
+            self.airborne_since = t
+        elif t - self.airborne_since >= DROP_AIRBORNE_TIME:
+            self.dropped = True
+        self.moved |= displacement > MOVED_DISTANCE
+
+
+def released(state: ObjectState) -> bool:
+    """Fingers open and not touching the object."""
+    return state.fingers_open and not state.touching_gripper
+
+
+def success(state: ObjectState, tilt_limit: float) -> bool:
+    """Object in the target, upright within `tilt_limit` (rad), released."""
+    return state.in_target and tilt(state.quat) <= tilt_limit and released(state)
+
+
+def failure_kind(state: ObjectState, history: TrialHistory, tilt_limit: float, below_table: bool) -> str | None:
+    """Why the trial has failed if it ends now (None on success). First matching reason wins:
+    dropped (fell free, or off the table), tipped (tilt beyond the bound), not_released (upright in
+    the target but still touched or gripped), outside (moved, released, not in the target),
+    saturation (a torque limit was hit and nothing above applies), timeout (none of these: never
+    picked up, still carrying, ...)."""
+    if success(state, tilt_limit):
+        return None
+    if history.dropped or below_table:
+        return "dropped"
+    if tilt(state.quat) > tilt_limit:
+        return "tipped"
+    if state.in_target:
+        return "not_released"
+    if history.moved and released(state):
+        return "outside"
+    if history.saturated:
+        return "saturation"
+    return "timeout"

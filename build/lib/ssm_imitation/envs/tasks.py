@@ -1,0 +1,102 @@
+"""The four task environments (paper, section IV), registered with robosuite on import.
+
+Object geometry comes from the MJCFs under tasks/<task>/ (read back from the compiled model);
+positions and detection bounds from conf/task/<task>.yaml.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from robosuite.models.objects import MujocoXMLObject
+from robosuite.utils.mjcf_utils import array_to_string
+
+from ssm_imitation.envs.base import RESTING_TOLERANCE, TaskEnv
+from ssm_imitation.envs.detect import inside_box
+from ssm_imitation.envs.paths import task_asset
+
+
+def _free_object(task: str, filename: str, name: str) -> MujocoXMLObject:
+    return MujocoXMLObject(str(task_asset(task, filename)), name=name, joints="default", obj_type="all")
+
+
+def _fixture(task: str, filename: str, name: str, world_pos: np.ndarray, obj_type: str = "all") -> MujocoXMLObject:
+    """A body fixed to the table (no joint) with its origin at `world_pos` (m)."""
+    obj = MujocoXMLObject(str(task_asset(task, filename)), name=name, joints=None, obj_type=obj_type)
+    obj.get_obj().set("pos", array_to_string(world_pos))
+    return obj
+
+
+class UpDownRepetitive(TaskEnv):
+    """Up-and-down motion repeated for 10 s. No objects, no success criterion (ends by the horizon)."""
+
+    task_name = "up_down_repetitive"
+
+
+class UpDownTwice(TaskEnv):
+    """Up-and-down twice, then stop (needs long memory). No objects, no success criterion."""
+
+    task_name = "up_down_twice"
+
+
+class CupPlacing(TaskEnv):
+    """Grasp the empty cup (7 cm x 9 cm) and place it upright in the 12 cm target square.
+
+    Success: the cup's centre over the square and the cup resting on the table, tilt at most
+    task.tilt_limit, released (no gripper contact, finger A >= task.release_angle).
+    """
+
+    task_name = "cup_placing"
+
+    def _load_objects(self):
+        self.item_name = "cup"
+        self.item = _free_object(self.task_name, "cup.xml", "cup")
+        self.target = _fixture(
+            self.task_name, "target.xml", "target", self.world(self.task_cfg["target_pos"]), obj_type="visual"
+        )
+        return [self.item, self.target]
+
+    def _setup_references(self):
+        super()._setup_references()
+        square = self.sim.model.geom_name2id(self.target.naming_prefix + "square")
+        self.target_half_side = float(self.sim.model.geom_size[square][0])  # (m)
+
+    def _in_target(self, pos):
+        centre = self.world(self.task_cfg["target_pos"]) - self.item_bottom  # upright resting centre
+        return inside_box(pos, centre, [self.target_half_side, self.target_half_side, RESTING_TOLERANCE])
+
+    def anchors(self):
+        return {"cup": self.world(self.task_cfg["object_pos"]), "target": self.world(self.task_cfg["target_pos"])}
+
+
+class CaseLoading(TaskEnv):
+    """Grasp the paper box (21 x 3 x 8 cm) and stand it in the case (22 cm inside, 1 cm clearance).
+
+    Success: the box's centre inside the case's inner footprint and the box resting on the case
+    floor (not on the rim), tilt at most task.tilt_limit, released.
+    """
+
+    task_name = "case_loading"
+
+    def _load_objects(self):
+        self.item_name = "box"
+        self.item = _free_object(self.task_name, "box.xml", "box")
+        self.case = _fixture(self.task_name, "case.xml", "case", self.world(self.task_cfg["case_pos"]))
+        return [self.item, self.case]
+
+    def _setup_references(self):
+        super()._setup_references()
+        m, p = self.sim.model, self.case.naming_prefix
+        floor, side, end = (m.geom_name2id(p + g) for g in ("floor", "wall_left", "wall_front"))
+        origin = self.world(self.task_cfg["case_pos"])
+        # inner cavity from the compiled geoms: floor top, inner half-length (x), inner half-width (y) (m)
+        self.case_floor_top = origin + np.array([0.0, 0.0, m.geom_pos[floor][2] + m.geom_size[floor][2]])
+        self.case_inner_half = np.array(
+            [m.geom_pos[end][0] - m.geom_size[end][0], m.geom_pos[side][1] - m.geom_size[side][1]]
+        )
+
+    def _in_target(self, pos):
+        centre = self.case_floor_top - self.item_bottom  # upright resting centre on the floor
+        return inside_box(pos, centre, [*self.case_inner_half, RESTING_TOLERANCE])
+
+    def anchors(self):
+        return {"box": self.world(self.task_cfg["object_pos"]), "case": self.case_floor_top.copy()}

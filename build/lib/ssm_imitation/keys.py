@@ -1,0 +1,44 @@
+"""Every TensorDict key name and signal constant of the project, in one place.
+
+The layout is fixed by DESIGN.md: a demonstration set is one flat TensorDict (all steps of all
+episodes concatenated), each step holding the follower and leader responses of the 8 axes.
+"""
+
+from __future__ import annotations
+
+N_AXES = 8  # joints 1-7 and gripper finger A
+SIGNALS = ("pos", "vel", "torque")  # rad, rad/s, N*m
+
+EPISODE = "episode"  # [] int64, episode index
+TIME = "time"  # [1] float, seconds since episode start
+FOLLOWER = "follower"
+LEADER = "leader"
+POS, VEL, TORQUE = SIGNALS
+OBJECTS = "objects"  # ("objects", name): [7] pose, pos (m) + quaternion (w, x, y, z)
+
+OBSERVATION = "observation"  # [16] model input: follower signals named by config (default pos, torque)
+ACTION = "action"  # [16] model output: leader pos (rad) and torque (N*m), `horizon` steps ahead
+ACTION_SIGNALS = (POS, TORQUE)  # ACTION = cat of the leader's signals in this order (8 + 8)
+IS_INIT = "is_init"  # [1] bool, first step of an episode (TorchRL's InitTracker key)
+NEXT = "next"
+DONE = "done"
+TERMINATED = "terminated"
+TRUNCATED = "truncated"
+REWARD = "reward"
+
+# Recurrent state keys (per batch element); the encoder writes ("next", key).
+MAMBA_SSM = "recurrent_state_ssm"  # [n_blocks, d_inner, d_state]
+MAMBA_CONV = "recurrent_state_conv"  # [n_blocks, d_inner, d_conv - 1]
+LSTM_H = "recurrent_state_h"  # [num_layers, hidden]
+LSTM_C = "recurrent_state_c"  # [num_layers, hidden]
+TRANSFORMER_CONTEXT = "recurrent_state_context"  # [capacity, 16] last inputs, oldest first
+TRANSFORMER_FILL = "recurrent_state_fill"  # [1] int64, how many context rows are filled
+FEATURES = "features"  # an encoder's hidden features inside its own tensordict (LSTM output before the head)
+LPF_STATE = "recurrent_state_lpf"  # [16] low-pass filtered action of the previous step (evaluate.lpf_tau)
+
+
+def signal_key(side: str, signal: str) -> tuple[str, str]:
+    """Nested key of one recorded signal, e.g. ("follower", "torque")."""
+    if side not in (FOLLOWER, LEADER) or signal not in SIGNALS:
+        raise KeyError(f"unknown signal {side!r}/{signal!r}; sides {FOLLOWER, LEADER}, signals {SIGNALS}")
+    return (side, signal)

@@ -1,0 +1,141 @@
+"""Common TensorDict plumbing of the encoders: keys, modes, state, normalisation, primer.
+
+An encoder maps `observation` [16] (follower pos rad, torque N*m) to `action` [16] (leader pos
+rad, torque N*m, `horizon` steps ahead) in physical units. It reads `is_init` and its state
+keys and writes `action` and ("next", state key):
+
+- step mode (default): batch [B] or []; the state is read for this step, the next one written;
+- sequence mode (under `torchrl.modules.set_recurrent_mode(True)`): batch [B, T] (or [T]); the
+  state is read at t = 0, ("next", state) is written for every t, `is_init` resets the state at
+  the step where it is True (also inside a row, so one row may hold several episodes).
+
+A missing state key means zeros (start of an episode).
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torchrl.data import Composite, Unbounded
+from torchrl.envs import TensorDictPrimer
+from torchrl.modules import recurrent_mode
+
+from ssm_imitation.keys import ACTION, IS_INIT, NEXT, OBSERVATION
+
+
+class Encoder(TensorDictModuleBase):
+    """Base of `Mamba`, `LSTM`, `Transformer`.
+
+    Subclasses define `carries_state`, `state_spec()` and `_sequence()`; they may override
+    `_step()` (default: `_sequence` with T = 1).
+    """
+
+    carries_state: bool
+
+    def __init__(self, obs_dim: int, act_dim: int):
+        super().__init__()
+        self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
+        self.register_buffer("obs_mean", torch.zeros(self.obs_dim))
+        self.register_buffer("obs_std", torch.ones(self.obs_dim))
+        self.register_buffer("act_mean", torch.zeros(self.act_dim))
+        self.register_buffer("act_std", torch.ones(self.act_dim))
+        keys = list(self.state_spec())
+        self.in_keys = [OBSERVATION, IS_INIT, *keys]
+        self.out_keys = [ACTION, *[(NEXT, k) for k in keys]]
+
+    # -- subclass interface -------------------------------------------------------------
+    def state_spec(self) -> dict[str, tuple[tuple[int, ...], torch.dtype | None]]:
+        """State key -> (shape per batch element, dtype; None = the model's float dtype)."""
+        raise NotImplementedError
+
+    def _sequence(self, x: torch.Tensor, reset: torch.Tensor, state: dict[str, torch.Tensor]):
+        """x [B, T, obs] normalised, reset [B, T] bool, state at t = 0 ([B, ...]).
+
+        Returns the normalised action [B, T, act] and the next state of every step ([B, T, ...]).
+        """
+        raise NotImplementedError
+
+    def _step(self, x: torch.Tensor, reset: torch.Tensor, state: dict[str, torch.Tensor]):
+        """x [B, obs] normalised, reset [B] bool, state [B, ...] -> action [B, act], next state."""
+        y, nxt = self._sequence(x[:, None], reset[:, None], state)
+        return y[:, 0], {k: v[:, 0] for k, v in nxt.items()}
+
+    # -- normalisation ------------------------------------------------------------------
+    def set_normalization(self, obs_mean, obs_std, act_mean, act_std) -> None:
+        """Store the per-signal statistics (tensors [obs_dim] / [act_dim], physical units)."""
+        for name, value, dim in (("obs_mean", obs_mean, self.obs_dim), ("obs_std", obs_std, self.obs_dim),
+                                 ("act_mean", act_mean, self.act_dim), ("act_std", act_std, self.act_dim)):
+            value = torch.as_tensor(value, dtype=getattr(self, name).dtype)
+            if value.shape != (dim,):
+                raise ValueError(f"{name} must have shape [{dim}], got {list(value.shape)}")
+            if not torch.isfinite(value).all() or (name.endswith("std") and (value <= 0).any()):
+                raise ValueError(f"{name} must be finite (and > 0 for a std): {value.tolist()}")
+            getattr(self, name).copy_(value)
+
+    def normalize_action(self, action: torch.Tensor) -> torch.Tensor:
+        """Physical action -> the normalised signals the loss compares."""
+        return (action - self.act_mean) / self.act_std
+
+    def normalize_observation(self, obs: torch.Tensor) -> torch.Tensor:
+        return (obs - self.obs_mean) / self.obs_std
+
+    def denormalize_action(self, y: torch.Tensor) -> torch.Tensor:
+        return y * self.act_std + self.act_mean
+
+    # -- TorchRL plumbing ---------------------------------------------------------------
+    @property
+    def float_dtype(self) -> torch.dtype:
+        return self.obs_mean.dtype
+
+    def make_tensordict_primer(self) -> TensorDictPrimer:
+        """A `TensorDictPrimer` that adds the zero state keys to an env's reset/step specs."""
+        specs = {k: Unbounded(shape=shape, dtype=dtype or self.float_dtype)
+                 for k, (shape, dtype) in self.state_spec().items()}
+        return TensorDictPrimer(Composite(specs), expand_specs=True)
+
+    def initial_state(self, batch: int) -> dict[str, torch.Tensor]:
+        """Zero state for `batch` elements (the start of an episode)."""
+        return {k: torch.zeros(batch, *shape, dtype=dtype or self.float_dtype)
+                for k, (shape, dtype) in self.state_spec().items()}
+
+    def _read_state(self, td: TensorDictBase, lead: tuple[int, ...], batch: int) -> dict[str, torch.Tensor]:
+        state = self.initial_state(batch)
+        for k, (shape, _) in self.state_spec().items():
+            value = td.get(k, None)
+            if value is None:
+                continue
+            if tuple(value.shape[len(lead):]) != tuple(shape):
+                raise ValueError(f"state {k!r} has shape {list(value.shape)}, expected batch {list(lead)} + {list(shape)}")
+            state[k] = value.reshape(batch, *shape).to(state[k].dtype)
+        return state
+
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        obs = td.get(OBSERVATION)
+        is_init = td.get(IS_INIT, None)
+        if obs.shape[-1] != self.obs_dim:
+            raise ValueError(f"{OBSERVATION} has {obs.shape[-1]} values, the encoder expects {self.obs_dim}")
+        if is_init is None:
+            raise KeyError(f"the encoder needs {IS_INIT!r} (TorchRL's InitTracker adds it)")
+        is_init = is_init.reshape(obs.shape[:-1]).to(torch.bool)
+        x = self.normalize_observation(obs.to(self.float_dtype))
+        if recurrent_mode():
+            if td.ndim not in (1, 2):
+                raise ValueError(f"sequence mode expects a tensordict of batch [B, T] or [T], got {list(td.shape)}")
+            seq_shape = tuple(td.shape) if td.ndim == 2 else (1, td.shape[0])
+            nb, nt = seq_shape
+            x, reset = x.reshape(nb, nt, -1), is_init.reshape(nb, nt)
+            state = self._read_state(td[..., :1] if td.ndim == 2 else td[:1], tuple(td.shape[:-1]) + (1,), nb)
+            y, nxt = self._sequence(x, reset, state)
+            out_lead = tuple(td.shape)
+        else:
+            lead = tuple(td.shape)
+            nb = int(torch.Size(lead).numel())
+            state = self._read_state(td, lead, nb)
+            y, nxt = self._step(x.reshape(nb, -1), is_init.reshape(nb), state)
+            out_lead = lead
+        td.set(ACTION, self.denormalize_action(y).reshape(*out_lead, self.act_dim))
+        for k, (shape, _) in self.state_spec().items():
+            td.set((NEXT, k), nxt[k].reshape(*out_lead, *shape))
+        return td
+

@@ -1,0 +1,54 @@
+"""Figures of a run (matplotlib, Agg backend), each written atomically as a PNG."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from ssm_imitation.data.atomic import atomic_path  # noqa: E402
+from ssm_imitation.keys import N_AXES  # noqa: E402
+
+AXIS_NAMES = [f"joint {i}" for i in range(1, N_AXES)] + ["gripper"]
+
+
+def _save(fig, path: str | Path) -> Path:
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def plot_loss_curve(history: list[dict], path: str | Path) -> Path:
+    """Training and validation loss (normalised MSE) against epoch, log scale."""
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    epochs = [h["epoch"] for h in history]
+    ax.plot(epochs, [h["train_loss"] for h in history], label="train")
+    ax.plot(epochs, [h["val_loss"] for h in history], label="validation")
+    best = min(history, key=lambda h: h["val_loss"])
+    ax.axvline(best["epoch"], color="grey", ls=":", lw=1, label=f"best (epoch {best['epoch']})")
+    ax.set(xlabel="epoch", ylabel="MSE (normalised)", yscale="log", title="loss")
+    ax.legend()
+    return _save(fig, path)
+
+
+def plot_prediction(time_s: np.ndarray, recorded: np.ndarray, predicted: np.ndarray, title: str,
+                    path: str | Path) -> Path:
+    """Predicted against recorded leader angles (rad) and torques (N*m) [T, 16] of one demo."""
+    fig, axes = plt.subplots(N_AXES, 2, figsize=(10, 1.6 * N_AXES), sharex=True)
+    for col, (unit, offset) in enumerate((("angle (rad)", 0), ("torque (N·m)", N_AXES))):
+        for row in range(N_AXES):
+            ax = axes[row, col]
+            ax.plot(time_s, recorded[:, offset + row], color="black", lw=1.2, label="recorded")
+            ax.plot(time_s, predicted[:, offset + row], color="tab:red", lw=1.0, ls="--", label="predicted")
+            ax.set_ylabel(f"{AXIS_NAMES[row]}\n{unit}", fontsize=7)
+            ax.tick_params(labelsize=7)
+        axes[-1, col].set_xlabel("time (s)")
+    axes[0, 0].legend(fontsize=7, loc="upper right")
+    fig.suptitle(title)
+    return _save(fig, path)

@@ -1,0 +1,266 @@
+"""Offline behaviour cloning with truncated backpropagation through time (paper III, IV-A).
+
+Inputs are the follower's `observation`, targets the leader's angles and torques `horizon` model
+steps ahead; MSE on signals normalised with statistics of the fitting episodes (stored in the
+model); AdamW. Encoders that carry a state (Mamba, LSTM) run each batch of episodes in chunks of
+`window.length` steps and carry the detached state from chunk to chunk; Mamba's state includes
+its convolution buffer, so a chunk sees the d_conv - 1 inputs before it and never padding inside
+an episode. The Transformer runs whole episodes, its `context` limits what it attends to.
+`window=full` trains every encoder on whole episodes.
+
+A validation split carved from the training demos (never the test demos) selects the best epoch.
+The run folder gets `model.safetensors` (best validation), `train_state.pt` (resume),
+`loss_curve.csv` and `figures/loss_curve.png`; an interrupted run resumes from its last
+checkpoint and ends with the same weights as an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import hashlib
+import io
+import json
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+from tqdm.auto import tqdm
+
+from ssm_imitation.data.atomic import atomic_write_text
+from ssm_imitation.keys import ACTION, EPISODE, OBSERVATION
+from ssm_imitation.seeding import derive_seed, numpy_rng
+from ssm_imitation.train.checkpoint import MODEL_FILE, TRAIN_STATE_FILE, load_train_state, save_checkpoint, save_train_state
+from ssm_imitation.train.sequences import final_state, leader_target, make_batch, predict_episodes, run_sequence
+
+log = logging.getLogger(__name__)
+
+STD_FLOOR = 1e-4  # smallest normalisation std, in the channel's unit (rad or N*m): constant channels
+LOSS_CSV = "loss_curve.csv"
+LOSS_PNG = "figures/loss_curve.png"
+# Config subtrees that decide what a training run computes (data.root is where, not what).
+TRAIN_KEY_GROUPS = ("seed", "task", "collect", "bilateral", "data", "model", "window", "a_init", "train")
+
+
+class ConfigError(ValueError):
+    """A config that cannot run; the message names the problem and the way out."""
+
+
+@dataclass
+class TrainResult:
+    """What `train` returns: the best-validation model (eval mode) and how it got there."""
+
+    model: torch.nn.Module
+    checkpoint: Path
+    history: list[dict]  # per epoch: epoch, train_loss, val_loss (normalised MSE), wall_s
+    best_epoch: int
+    best_val_loss: float
+    fit_episodes: list[int]
+    val_episodes: list[int]
+    resumed_from_epoch: int | None = None  # epochs already done when this call started
+    info: dict = field(default_factory=dict)
+
+    def summary(self) -> dict:
+        """Plain-data summary for metrics.json."""
+        return {
+            "epochs": len(self.history),
+            "best_epoch": self.best_epoch,
+            "best_val_loss": self.best_val_loss,
+            "final_train_loss": self.history[-1]["train_loss"],
+            "first_train_loss": self.history[0]["train_loss"],
+            "wall_s": sum(h["wall_s"] for h in self.history),
+            "fit_episodes": self.fit_episodes,
+            "val_episodes": self.val_episodes,
+            "n_parameters": sum(p.numel() for p in self.model.parameters()),
+        }
+
+
+def resolved(cfg: DictConfig) -> dict:
+    """The config as plain data, every interpolation resolved (no `hydra` node)."""
+    return OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
+
+
+def train_key(cfg: DictConfig) -> str:
+    """Short stable hash of everything that decides the trained weights."""
+    parts = {k: (OmegaConf.to_container(cfg[k], resolve=True) if OmegaConf.is_config(cfg[k]) else cfg[k])
+             for k in TRAIN_KEY_GROUPS if k in cfg}
+    if isinstance(parts.get("data"), dict):
+        parts["data"] = {k: v for k, v in parts["data"].items() if k != "root"}
+    return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def split_train_val(train_ids: list[int], val_fraction: float, seed: int) -> tuple[list[int], list[int]]:
+    """Seeded split of the training episodes into fitting and validation (at least one each)."""
+    if len(train_ids) < 2:
+        raise ConfigError(f"need at least 2 training demos to hold one out for validation, got {len(train_ids)}")
+    if not 0.0 < val_fraction < 1.0:
+        raise ConfigError(f"train.val_fraction must be in (0, 1), got {val_fraction}")
+    n_val = min(len(train_ids) - 1, max(1, round(len(train_ids) * val_fraction)))
+    perm = numpy_rng(seed, "train", "val_split").permutation(len(train_ids))
+    ids = sorted(train_ids)
+    val = sorted(ids[i] for i in perm[:n_val])
+    return [i for i in ids if i not in val], val
+
+
+def normalization_stats(episodes, horizon: int) -> tuple[torch.Tensor, ...]:
+    """(obs_mean, obs_std, act_mean, act_std) [16] each over all steps with a target."""
+    obs = torch.cat([ep[OBSERVATION] for ep in episodes])
+    act = torch.cat([leader_target(ep)[horizon:] for ep in episodes])
+    return (obs.mean(0), obs.std(0, unbiased=False).clamp_min(STD_FLOOR),
+            act.mean(0), act.std(0, unbiased=False).clamp_min(STD_FLOOR))
+
+
+def check_lengths(cfg: DictConfig, episodes) -> None:
+    """Reject a window or horizon that does not fit the shortest episode."""
+    shortest = min(int(ep.batch_size[0]) for ep in episodes)
+    period = float(cfg.task.control_period)
+    w = cfg.window.length
+    if w is not None and w > shortest:
+        raise ConfigError(
+            f"window.length={w} steps ({w * period:g} s) is longer than the shortest training episode "
+            f"({shortest} steps, {shortest * period:g} s); use a shorter window or window=full")
+    if cfg.train.horizon >= shortest:
+        raise ConfigError(f"train.horizon={cfg.train.horizon} steps leaves no target in a {shortest}-step episode")
+
+
+def _squared_error(model, pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Sum of squared errors on normalised signals over the masked steps."""
+    diff = model.normalize_action(pred) - model.normalize_action(target)
+    return diff[mask].pow(2).sum()
+
+
+def _train_epoch(model, optimizer, fit, tc, chunk: int | None, gen: torch.Generator) -> float:
+    """One pass over the fitting episodes; returns the mean normalised squared error."""
+    model.train()
+    order = torch.randperm(len(fit), generator=gen).tolist()
+    total, count = 0.0, 0
+    params = [p for p in model.parameters() if p.requires_grad]
+    for start in range(0, len(order), tc.batch_size):
+        batch = make_batch([fit[i] for i in order[start:start + tc.batch_size]], tc.horizon)
+        t_max = batch.obs.shape[1]
+        step = chunk or t_max
+        state: dict = {}
+        for s in range(0, t_max, step):
+            mask = batch.mask[:, s:s + step]
+            if not mask.any():  # masks are prefixes: nothing valid beyond this chunk either
+                break
+            out = run_sequence(model, batch.obs[:, s:s + step], batch.is_init[:, s:s + step], state)
+            se = _squared_error(model, out[ACTION], batch.target[:, s:s + step], mask)
+            n = int(mask.sum()) * batch.target.shape[-1]
+            optimizer.zero_grad(set_to_none=True)
+            (se / n).backward()
+            se = se.detach()
+            if tc.grad_clip is not None:
+                torch.nn.utils.clip_grad_norm_(params, tc.grad_clip)
+            optimizer.step()
+            total, count = total + se.item(), count + n
+            if chunk:
+                state = final_state(model, out)
+    return total / count
+
+
+def validation_loss(model, episodes, horizon: int) -> float:
+    """Mean normalised squared error of whole-episode predictions (eval mode)."""
+    batch, pred = predict_episodes(model, episodes, horizon)
+    with torch.no_grad():
+        se = _squared_error(model, pred, batch.target, batch.mask)
+    return float(se) / (int(batch.mask.sum()) * batch.target.shape[-1])
+
+
+def _write_loss_curve(run_dir: Path, history: list[dict]) -> None:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=["epoch", "train_loss", "val_loss", "wall_s"])
+    writer.writeheader()
+    writer.writerows(history)
+    atomic_write_text(run_dir / LOSS_CSV, buf.getvalue())
+
+
+def train(cfg: DictConfig, demos, run_dir: str | Path) -> TrainResult:
+    """Train `cfg.model` on `demos` (a `Demos`); checkpoints and loss curves go to `run_dir`.
+
+    A finished run of the same config in `run_dir` is returned without training again; an
+    unfinished one resumes from `train_state.pt`.
+    """
+    from ssm_imitation.report.figures import plot_loss_curve
+
+    run_dir = Path(run_dir)
+    tc = cfg.train
+    if int(tc.epochs) < 1 or int(tc.batch_size) < 1 or int(tc.checkpoint_every) < 1:
+        raise ConfigError(f"train.epochs, train.batch_size and train.checkpoint_every must be >= 1, got "
+                          f"{tc.epochs}, {tc.batch_size}, {tc.checkpoint_every}")
+    key = train_key(cfg)
+    by_id = {int(ep[EPISODE][0]): ep for ep in demos.episodes("train")}
+    fit_ids, val_ids = split_train_val(list(by_id), float(tc.val_fraction), int(cfg.seed))
+    fit, val = [by_id[i] for i in fit_ids], [by_id[i] for i in val_ids]
+    check_lengths(cfg, fit + val)
+    if tc.num_threads:
+        torch.set_num_threads(int(tc.num_threads))
+
+    torch.manual_seed(derive_seed(int(cfg.seed), "train", "init"))
+    model = instantiate(cfg.model)
+    model.set_normalization(*normalization_stats(fit, int(tc.horizon)))
+    optimizer = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad],
+                                  lr=float(tc.lr), weight_decay=float(tc.weight_decay))
+    gen = torch.Generator().manual_seed(derive_seed(int(cfg.seed), "train", "shuffle"))
+    chunk = cfg.window.length if model.carries_state else None
+
+    history: list[dict] = []
+    best = {"epoch": 0, "val_loss": math.inf, "weights": None}
+    saved = load_train_state(run_dir / TRAIN_STATE_FILE)
+    resumed_from = None
+    if saved is not None:
+        if saved["key"] != key:
+            raise ConfigError(f"{run_dir} holds a training run of another config (key {saved['key']}, this one {key});"
+                              " use a new run folder")
+        model.load_state_dict(saved["model"])
+        optimizer.load_state_dict(saved["optimizer"])
+        torch.set_rng_state(saved["torch_rng"])
+        gen.set_state(saved["shuffle_rng"])
+        history, best = saved["history"], saved["best"]
+        resumed_from = len(history)
+        log.info("resuming %s from epoch %d", run_dir, resumed_from)
+
+    def checkpoint() -> None:
+        save_train_state(run_dir / TRAIN_STATE_FILE, {
+            "key": key, "model": model.state_dict(), "optimizer": optimizer.state_dict(),
+            "torch_rng": torch.get_rng_state(), "shuffle_rng": gen.get_state(), "history": history, "best": best})
+        info = {"train_key": key, "best_epoch": best["epoch"], "best_val_loss": best["val_loss"],
+                "epochs_trained": len(history), "epochs": int(tc.epochs), "complete": len(history) >= tc.epochs}
+        save_checkpoint(run_dir / MODEL_FILE, best["weights"], resolved(cfg), info)
+        _write_loss_curve(run_dir, history)
+
+    epochs = int(tc.epochs)
+    bar = tqdm(range(len(history), epochs), initial=len(history), total=epochs,
+               desc=f"train {type(model).__name__} {cfg.task.name}", dynamic_ncols=True, leave=False)
+    for epoch in bar:
+        t0 = time.perf_counter()
+        train_loss = _train_epoch(model, optimizer, fit, tc, chunk, gen)
+        val_loss = validation_loss(model, val, int(tc.horizon))
+        history.append({"epoch": epoch + 1, "train_loss": train_loss, "val_loss": val_loss,
+                        "wall_s": time.perf_counter() - t0})
+        if not (math.isfinite(train_loss) and math.isfinite(val_loss)):
+            raise ConfigError(f"training diverged at epoch {epoch + 1} (train loss {train_loss}, val loss {val_loss});"
+                              " lower train.lr or set train.grad_clip")
+        if val_loss < best["val_loss"]:
+            best = {"epoch": epoch + 1, "val_loss": val_loss, "weights": copy.deepcopy(model.state_dict())}
+        bar.set_postfix(train=f"{train_loss:.4f}", val=f"{val_loss:.4f}", best=best["epoch"])
+        if (epoch + 1) % int(tc.checkpoint_every) == 0 or epoch + 1 == epochs:
+            checkpoint()
+    bar.close()
+    finished_before = resumed_from is not None and resumed_from >= epochs
+    if finished_before and not (run_dir / MODEL_FILE).is_file():
+        checkpoint()
+    if not finished_before or not (run_dir / LOSS_PNG).is_file():
+        plot_loss_curve(history, run_dir / LOSS_PNG)
+
+    model.load_state_dict(best["weights"])
+    model.eval()
+    log.info("trained %d epochs, best val %.5f at epoch %d", len(history), best["val_loss"], best["epoch"])
+    return TrainResult(model=model, checkpoint=run_dir / MODEL_FILE, history=history, best_epoch=best["epoch"],
+                       best_val_loss=best["val_loss"], fit_episodes=fit_ids, val_episodes=val_ids,
+                       resumed_from_epoch=resumed_from, info={"train_key": key})

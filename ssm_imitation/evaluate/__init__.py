@@ -1,0 +1,1 @@
+"""Evaluation: offline RMSE on held-out demonstrations (`offline`), closed-loop trials (`online`)."""
