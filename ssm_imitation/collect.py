@@ -22,10 +22,12 @@ from __future__ import annotations
 
 import logging
 import os
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless offscreen rendering (pictures); read when mujoco is imported
+if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+    os.environ.setdefault("MUJOCO_GL", "egl")  # headless offscreen rendering (stills); read when mujoco is first imported
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
@@ -50,6 +52,7 @@ from ssm_imitation.seeding import derive_seed, numpy_rng  # noqa: E402
 
 log = logging.getLogger("ssm_imitation.collect")
 REPORT_JSON = "collect_report.json"
+REQUIRED_SUCCESS = 0.95  # the scripted operator's success over all attempts (warned about below it)
 SIM_DT = 0.002  # s, MuJoCo step = controller period (checked against the env's model)
 BASE_BODY = "robot0_base"  # the arm's root body, in the env and in the bare leader model
 SITE = "gripper0_right_grip_site"  # the gripper site the plans place (between the pads)
@@ -109,6 +112,7 @@ class Teleoperation:
 
     def run(self, seed: int, on_period=None) -> Attempt:
         """One trial with `seed` (scene and operator variation); `on_period(k, operator)` after each period."""
+        from ssm_imitation.data import observation_from
         from ssm_imitation.teleop.operator import Operator
 
         env = self.env
@@ -165,7 +169,7 @@ class Teleoperation:
             },
             batch_size=[t],
         )
-        td.set(OBSERVATION, torch.cat([td.get((FOLLOWER, s)) for s in self.obs_signals], -1))
+        td.set(OBSERVATION, observation_from(td, self.obs_signals))
         info = {
             "time_scale": operator.time_scale,
             "grip_moment": operator.grip_moment,
@@ -247,6 +251,9 @@ def collect(cfg: DictConfig) -> Path:
         save_pictures(cfg, folder, meta)
     log.info("%s: %d demos, %d attempts (success %.0f%%), %d corrections -> %s", report["task"], report["demos"],
              report["attempts"], 100 * report["success_rate"], report["corrections"], folder)
+    if report["success_rate"] < REQUIRED_SUCCESS:
+        log.warning("%s: the operator succeeded on %.0f%% of attempts, below the required %.0f%% (failures %s)",
+                    report["task"], 100 * report["success_rate"], 100 * REQUIRED_SUCCESS, report["failure_kinds"])
     return folder
 
 
@@ -261,6 +268,8 @@ def _main() -> None:
     def main(cfg: DictConfig) -> None:
         print(collect(cfg))
 
+    if not any(a.startswith("hydra.run.dir=") for a in sys.argv[1:]):  # the app's run dir names a model
+        sys.argv.append("hydra.run.dir=outputs/collect/${task.name}/${now:%Y-%m-%d_%H-%M-%S}")
     main()
 
 

@@ -39,6 +39,8 @@ def test_main_job_fills_the_run_folder(model, window, data_root, tmp_path):
     assert metrics == json.loads((tmp_path / "metrics.json").read_text())
     assert metrics["train"]["final_train_loss"] < metrics["train"]["first_train_loss"]
     assert metrics["offline"]["episodes"] == [5, 7] and metrics["offline"]["rmse"]["mean"] > 0
+    fit, val = metrics["train"]["fit_episodes"], metrics["train"]["val_episodes"]
+    assert sorted(fit + val) == [0, 1, 2, 3, 4, 6] and not set(val) & {5, 7}  # validation from train demos only
     assert "Table I" in (tmp_path / "report.md").read_text()
 
     # same config again: nothing is recomputed

@@ -15,14 +15,16 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-import pytest
-import torch
+if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+    os.environ.setdefault("MUJOCO_GL", "egl")  # before any import of mujoco (torchrl imports it): stills render headless
 
-from omegaconf import OmegaConf
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+import torch  # noqa: E402
+from omegaconf import OmegaConf  # noqa: E402
 
-from ssm_imitation.config import compose, conf_dir
-from ssm_imitation.keys import FOLLOWER, LEADER, POS, TORQUE
+from ssm_imitation.config import compose, conf_dir  # noqa: E402
+from ssm_imitation.keys import FOLLOWER, LEADER, POS, TORQUE  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = ["task=up_down_twice", "task.max_duration=2.0", "collect.n_demos=3", "collect.n_train=2", "collect.pictures=false"]
@@ -162,8 +164,8 @@ def tiny_run(session):
 
 
 def test_same_seed_same_demo(session, tiny_run):
-    again = session.run(11)
     other = session.run(12)
+    again = session.run(11)  # after another trial in the same env: no state carried over
     assert (tiny_run.td == again.td).all()
     assert not torch.equal(tiny_run.td.get((LEADER, POS)), other.td.get((LEADER, POS)))
 

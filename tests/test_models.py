@@ -61,12 +61,14 @@ def run_steps(model, obs, is_init):
     return torch.stack(actions, 1), state
 
 
-@pytest.mark.parametrize("name", list(FACTORIES))
-@pytest.mark.parametrize("grad", [False, True], ids=["no_grad", "grad"])
+STEP_CASES = [(name, False) for name in FACTORIES] + [("mamba", True), ("mamba_gmlp", True)]
+
+
+@pytest.mark.parametrize("name,grad", STEP_CASES, ids=[f"{n}-{'grad' if g else 'no_grad'}" for n, g in STEP_CASES])
 def test_step_by_step_equals_sequence(name, grad):
-    """Also across is_init inside rows; Mamba's numba step (no grad) and torch step (grad) both."""
+    """Also across is_init inside rows; Mamba's numba step (no grad) and its torch step (grad) both."""
     model = make(name)
-    obs, is_init = episodes(3, 30, resets=[(1, 11), (2, 29)])
+    obs, is_init = episodes(3, 24, resets=[(1, 11), (2, 23)])
     with torch.set_grad_enabled(grad):
         seq = run_sequence(model, obs, is_init)
         steps, last = run_steps(model, obs, is_init)

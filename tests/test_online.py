@@ -89,9 +89,11 @@ def test_jerk_and_high_frequency_share_separate_smooth_from_vibrating():
     assert high_frequency_share((slow + vib)[:, None], dt, 2.0) == pytest.approx(0.5, abs=0.02)
     assert high_frequency_rms(slow[:, None], dt, 2.0) < 1e-3
     assert high_frequency_rms((slow + vib)[:, None], dt, 2.0) == pytest.approx(0.3 / math.sqrt(2), rel=0.02)
-    # a slow ramp (not periodic) does not leak into the high band; a still arm has no power
-    assert high_frequency_share(t[:, None], dt, 2.0) < 1e-4
-    assert high_frequency_share(np.ones((50, 2)), dt, 2.0) == 0.0
+    assert high_frequency_share(vib[:, None], dt, 2.0) == pytest.approx(1.0, abs=0.01)
+    # slow motions that end elsewhere than they start do not leak into the high band
+    assert high_frequency_share(t[:, None], dt, 2.0) < 1e-9 and high_frequency_share((t**2)[:, None], dt, 2.0) < 1e-9
+    assert high_frequency_rms(np.cos(2 * np.pi * 0.1 * t)[:, None], dt, 2.0) < 1e-3
+    assert high_frequency_share(np.ones((50, 2)), dt, 2.0) == 0.0  # still
     with pytest.raises(ValueError, match="Nyquist"):
         high_frequency_share(slow[:, None], dt, 6.0)
     with pytest.raises(ValueError, match="non-finite"):

@@ -8,7 +8,8 @@ For each task, in the same process, on one CPU core (sched_setaffinity, one thre
              including the operator's IK)
   follower   the same env stepped for the same simulated time with a held PolicyReference
              (follower + scene + controller, no leader, no operator): the reference run
-  mj_step    bare mj_step of the env's model and the leader's model (the physics floor)
+  mj_step    bare mj_step of the env's model and the leader's model, both arms held by applying
+             their bias torques (the physics floor, no controller, no Python per step)
 and prints their real-time factors side by side with the ratios. Target: teleop >= 10x.
 """
 
@@ -40,6 +41,7 @@ def bench(task: str, trials: int) -> dict:
     from ssm_imitation.collect import Teleoperation
     from ssm_imitation.config import compose
     from ssm_imitation.control.reference import PolicyReference
+    from ssm_imitation.robot.leader import AXIS_JOINTS, FINGER_B
     from ssm_imitation.seeding import derive_seed
 
     cfg = compose([f"task={task}", "data.root=/tmp/ssm_imitation_bench"])
@@ -63,10 +65,14 @@ def bench(task: str, trials: int) -> dict:
     follower_sim = min(steps, session.max_steps) * session.period
     model, data = env.sim.model._model, env.sim.data._data
     leader = session.leader
+    env.reset(seed=0)
+    arm = [model.joint(j).dofadr[0] for j in (*AXIS_JOINTS, FINGER_B)]  # held by gravity compensation
     n = 2500
     t0 = time.perf_counter()
     for _ in range(n):
+        data.qfrc_applied[arm] = data.qfrc_bias[arm]
         mujoco.mj_step(model, data)
+        leader.data.qfrc_applied[:] = leader.data.qfrc_bias
         mujoco.mj_step(leader.model, leader.data)
     step_rtf = n * model.opt.timestep / (time.perf_counter() - t0)
     return {"task": task, "sim_s": sim, "teleop": sim / wall, "follower": follower_sim / follower_wall, "mj_step": step_rtf}

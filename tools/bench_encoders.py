@@ -49,19 +49,21 @@ def compare(ref_fn, our_fn, repeats: int, min_s: float = 0.1) -> tuple[float, fl
             fn()
         return (time.perf_counter() - w0) / n, (time.process_time() - c0) / n
 
-    counts = [max(1, int(min_s / max(per_call(fn, 1)[0], 1e-7))) for fn in (ref_fn, our_fn)]
+    for fn in (ref_fn, our_fn):  # warm up (numba cache load, allocator) before calibrating
+        per_call(fn, 3)
+    counts = [max(1, int(min_s / max(per_call(fn, 3)[0], 1e-7))) for fn in (ref_fn, our_fn)]
     pairs = [(per_call(ref_fn, counts[0]), per_call(our_fn, counts[1])) for _ in range(repeats)]
     return (statistics.median(r[0] for r, _ in pairs), statistics.median(o[0] for _, o in pairs),
             statistics.median(r[0] / o[0] for r, o in pairs), statistics.median(r[1] / o[1] for r, o in pairs))
 
 
-def scan_inputs(t: int):
+def scan_inputs(t: int, dtype=torch.float32):
     g = torch.Generator().manual_seed(0)
     x = torch.randn(BATCH, t, D_INNER, generator=g)
     delta = torch.nn.functional.softplus(torch.randn(BATCH, t, D_INNER, generator=g) - 2.0)
     a = -torch.exp(torch.randn(D_INNER, D_STATE, generator=g))
     b, c = torch.randn(BATCH, t, D_STATE, generator=g), torch.randn(BATCH, t, D_STATE, generator=g)
-    return [v.requires_grad_() for v in (x, delta, a, b, c)]
+    return [v.to(dtype).requires_grad_() for v in (x, delta, a, b, c)]
 
 
 def ref_scan_zoh(x, delta, a, b, c):
@@ -88,9 +90,10 @@ def fwd_bwd(fn, inputs, grad):
     return run
 
 
-def check_scan_equal(t: int) -> float:
-    inputs = scan_inputs(t)
-    grad = torch.randn(BATCH, t, D_INNER, generator=torch.Generator().manual_seed(1))
+def check_scan_equal(t: int, dtype) -> float:
+    """Max relative error of our y and input gradients against mambapy's pscan (ZOH inputs)."""
+    inputs = scan_inputs(t, dtype)
+    grad = torch.randn(BATCH, t, D_INNER, generator=torch.Generator().manual_seed(1), dtype=dtype)
     outs = []
     for fn in (ours_scan, ref_scan_zoh):
         for v in inputs:
@@ -102,7 +105,8 @@ def check_scan_equal(t: int) -> float:
     for ours, ref in zip(*outs):
         err = float(((ours - ref).abs() / (ref.abs() + 1e-3)).max())
         worst = max(worst, err)
-        if not torch.allclose(ours, ref, rtol=1e-3, atol=1e-4):
+        tol = 1e-3 if dtype == torch.float32 else 1e-9
+        if not torch.allclose(ours, ref, rtol=tol, atol=tol / 10):
             raise SystemExit(f"selective scan differs from mambapy's pscan at T={t}: max rel err {err:.2e}")
     return worst
 
@@ -174,8 +178,9 @@ def main() -> None:
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="torch (and numba) thread counts")
     args = parser.parse_args()
     for t in (200, 600):
-        print(f"check: scan T={t} output and gradients equal mambapy pscan (ZOH inputs), max rel err "
-              f"{check_scan_equal(t):.1e}")
+        for dtype in (torch.float32, torch.float64):
+            print(f"check: scan T={t} {dtype}: output and gradients equal mambapy pscan (ZOH inputs), "
+                  f"max rel err {check_scan_equal(t, dtype):.1e}")
     print(f"\n{'row (reference vs ours)':<62} {'threads':>7} {'ref wall':>11} {'ours wall':>11} "
           f"{'ratio wall':>10} {'ratio CPU':>9}")
     for threads in args.threads:

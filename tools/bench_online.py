@@ -103,7 +103,7 @@ def main() -> None:
     ap.add_argument("--models", nargs="+", default=["mamba", "lstm", "transformer"])
     ap.add_argument("--checkpoint", default=None, help="a trained run folder or checkpoint (one model)")
     ap.add_argument("--seconds", type=float, default=4.0, help="simulated seconds per trial")
-    ap.add_argument("--repeats", type=int, default=3, help="timed trials per policy (medians)")
+    ap.add_argument("--repeats", type=int, default=5, help="timed trials per policy (medians)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     print(f"task {args.task}, {args.seconds:g} s simulated per trial, torch threads 1")

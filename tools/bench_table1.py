@@ -36,13 +36,13 @@ def _one(row: str, task: str, cfg, folder: Path, out: Path) -> dict:
     from ssm_imitation.train import train
 
     demos = _demos(cfg, folder)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     result = train(cfg, demos, out)
     t1 = time.perf_counter()
     offline = evaluate_offline(result.model, demos, cfg, out)
     t2 = time.perf_counter()
     return {"row": row, "task": task, "epochs": len(result.history), "train_s": t1 - t0, "eval_s": t2 - t1,
-            "rmse": offline["rmse"]}
+            "cpu_s": time.process_time() - c0, "rmse": offline["rmse"]}
 
 
 def main() -> None:
@@ -79,14 +79,16 @@ def main() -> None:
 
     ref = {r["task"]: r["train_s"] + r["eval_s"] for r in results if r["row"] == "mamba_w20"}
     print(f"\nTable I workload, {args.jobs} run(s) at a time, overrides {args.overrides or 'none'}; runs in {root}")
-    print(f"{'row':<18}{'task':<20}{'epochs':>7}{'train s':>9}{'eval s':>8}{'s/epoch':>9}{'vs mamba':>9}  RMSE")
+    print(f"{'row':<18}{'task':<20}{'epochs':>7}{'train s':>9}{'eval s':>8}{'cpu s':>8}{'s/epoch':>9}"
+          f"{'vs mamba':>9}  RMSE (rad and N*m)")
     for r in results:
         wall = r["train_s"] + r["eval_s"]
-        print(f"{r['row']:<18}{r['task']:<20}{r['epochs']:>7}{r['train_s']:>9.1f}{r['eval_s']:>8.2f}"
+        print(f"{r['row']:<18}{r['task']:<20}{r['epochs']:>7}{r['train_s']:>9.1f}{r['eval_s']:>8.2f}{r['cpu_s']:>8.1f}"
               f"{r['train_s'] / r['epochs']:>9.3f}{wall / ref[r['task']]:>8.2f}x  "
-              f"{r['rmse']['mean']:.3f} ± {r['rmse']['std']:.3f}")
+              f"{r['rmse']['mean']:.3f} ± {r['rmse']['std'] or 0:.3f}")
     busy = sum(r["train_s"] + r["eval_s"] for r in results)
-    print(f"total wall {total:.1f} s for {len(results)} runs (sum of run times {busy:.1f} s); "
+    cpu = sum(r["cpu_s"] for r in results)
+    print(f"total wall {total:.1f} s for {len(results)} runs (sum of run times {busy:.1f} s, CPU {cpu:.1f} s); "
           f"budget {BUDGET_S:.0f} s: {total / BUDGET_S:.2f}x of it")
 
 

@@ -12,13 +12,13 @@ pictures: true      # signals.png and stills.png in the dataset folder
 # the hand's natural frequency near 2.5 Hz (sqrt(K / 2J) ~ 14-20 rad/s), the band of voluntary arm
 # movement; on the shoulder and elbow it is a hand stiffness of ~300-500 N/m at the 0.3 m lever
 # (human arm, posture and slow reaching: Mussa-Ivaldi et al. 1985, Burdet et al. 2001), on the
-# wrist ~5-10 N*m/rad (human wrist). Damping ~0.7 of critical. The slow integral term is the
-# person noticing a persistent offset (joint friction, 0.2 N*m per joint on each arm) and pushing
-# harder.
+# wrist ~5-10 N*m/rad (human wrist). Damping ~0.7 of critical. The feedforward is the person's
+# internal model of what they move (inertia 2 J / Kf and Coulomb friction 2 x 0.2 N*m per joint);
+# the slow integral term is the person noticing what is left (a persistent offset) and pushing harder.
 operator:
   stiffness: [30.0, 40.0, 20.0, 25.0, 8.0, 8.0, 6.0, 6.0]   # N*m/rad
   damping: [2.4, 3.3, 1.6, 2.0, 0.6, 0.6, 0.5, 0.5]         # N*m*s/rad
-  feedforward: 1.0        # fraction of the felt inertia (2 J / Kf) in the person's internal model of the arm
+  feedforward: 1.0        # fraction of the felt inertia and friction in the person's internal model (0 = none)
   integral_time_s: 0.3    # s, time constant of the persistent-offset correction (arm axes)
   integral_max: [0.8, 1.2, 0.8, 0.8, 0.6, 0.6, 0.6, 0.0]   # N*m, bound of that correction per axis
   max_torque: [4.0, 8.0, 4.0, 4.0, 2.0, 2.0, 2.0, 3.0]     # N*m, human effort bound per axis

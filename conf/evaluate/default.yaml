@@ -4,10 +4,11 @@ control_period: null   # model period at execution (s); null = the task's
 lpf_tau: null          # first-order low-pass time constant on the policy output (s); null = off
 # --- on-line (closed loop), owned by evaluate/online.py
 batch: 1               # trials run side by side in one SerialEnv (each keeps its own state); 1 = one env
-hf_cutoff_hz: 2.0      # smoothness: share of arm-joint power above this frequency (Hz) at the task's period.
-                       # Measured on teleoperated demos of all four tasks: 99 % of the leader's power lies below
-                       # 0.4-0.8 Hz and < 0.02 % above 2 Hz, so power above 2 Hz (up to the 5 Hz Nyquist of 100 ms)
-                       # is step-to-step vibration, not task motion. Scaled by the speed-up at a faster
-                       # evaluate.control_period (8 Hz at 25 ms, whose Nyquist is 20 Hz).
+hf_cutoff_hz: 2.0      # smoothness: arm-joint motion above this frequency (Hz, at the task's period), as a share of
+                       # the variance and as an RMS amplitude (rad). Measured on teleoperated demos of all four
+                       # tasks: 99 % of the leader's power lies below 0.4-0.8 Hz; above 2 Hz is < 0.02 % of the
+                       # variance and < 1.5 mrad RMS (one encoder count), so motion above 2 Hz (up to the 5 Hz
+                       # Nyquist of 100 ms) is step-to-step vibration, not task motion. Scaled by the speed-up at
+                       # a faster evaluate.control_period (8 Hz at 25 ms, whose Nyquist is 20 Hz).
 video: false           # also write an MP4 of the first trial, one frame per control period (offscreen, MUJOCO_GL=egl)
 video_camera: sideview # robosuite camera of the video (frontview, agentview, sideview, birdview)

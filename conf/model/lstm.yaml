@@ -1,7 +1,7 @@
-# LSTM baseline (after Sasagawa et al. 2020), same input/output contract.
+# LSTM baseline (after Sasagawa et al. 2020), same input/output contract; TorchRL's LSTMModule.
 _target_: ssm_imitation.models.LSTM
-obs_dim: 16
-act_dim: 16
-hidden: 50
-num_layers: 2
-dropout: 0.25
+obs_dim: 16        # model input values (follower pos rad, torque N*m)
+act_dim: 16        # model output values (leader pos rad, torque N*m)
+hidden: 50         # LSTM units per layer
+num_layers: 2      # stacked LSTM layers
+dropout: 0.25      # between LSTM layers

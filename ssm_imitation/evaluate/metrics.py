@@ -61,41 +61,38 @@ def mean_squared_jerk(x: np.ndarray, dt: float) -> float:
     return float(np.mean(jerk**2))
 
 
-def _high_band(x: np.ndarray, dt: float, cutoff_hz: float, name: str) -> tuple[np.ndarray, np.ndarray, int]:
-    """Spectrum [F, D] of x without the chord between its end points, oddly extended (y, then -y
-    reversed): periodic with continuous value and slope, so a slow motion that does not start and
-    end at the same place leaks nothing measurable into high frequencies. Returns the spectrum,
-    the mask of its bins above `cutoff_hz` and the length of x."""
-    x = _check_traj(x, 8, name)
+def high_pass(x: np.ndarray, dt: float, cutoff_hz: float) -> np.ndarray:
+    """The part [T, D] of x above `cutoff_hz` (ideal FFT high-pass).
+
+    The chord between the end points is taken out first and the rest extended oddly (y, then -y
+    reversed), which makes it periodic with a continuous value and slope: a slow motion that ends
+    elsewhere than it starts leaks nothing measurable into the high band.
+    """
+    x = _check_traj(x, 8, "high_pass")
     nyquist = 0.5 / dt
     if not 0.0 < cutoff_hz < nyquist:
-        raise ValueError(f"{name}: cutoff {cutoff_hz} Hz must lie in (0, Nyquist = {nyquist} Hz) for dt = {dt} s")
+        raise ValueError(f"cutoff {cutoff_hz} Hz must lie in (0, Nyquist = {nyquist} Hz) for dt = {dt} s")
     n = len(x)
-    chord = x[0] + (x[-1] - x[0]) * (np.arange(n) / (n - 1))[:, None]
-    y = x - chord
-    spec = np.fft.rfft(np.concatenate([y, -y[::-1]]), axis=0)
-    return spec, np.fft.rfftfreq(2 * n, dt) > cutoff_hz, n
-
-
-def high_frequency_share(x: np.ndarray, dt: float, cutoff_hz: float) -> float:
-    """Share (0..1) of the signal's power above `cutoff_hz`, summed over axes (scale-free).
-
-    The chord between the end points is not counted: a still arm or a straight ramp gives 0.
-    """
-    spec, high, _ = _high_band(x, dt, cutoff_hz, "high_frequency_share")
-    power = (np.abs(spec) ** 2).sum(axis=1)
-    total = power[1:].sum()
-    if total <= 1e-30:
-        return 0.0
-    return float(power[high].sum() / total)
+    y = x - (x[0] + (x[-1] - x[0]) * (np.arange(n) / (n - 1))[:, None])  # y[0] = y[-1] = 0
+    ext = np.concatenate([y, -y[-2:0:-1]])  # period 2n - 2, the end zeros not repeated
+    spec = np.fft.rfft(ext, axis=0)
+    spec[np.fft.rfftfreq(len(ext), dt) <= cutoff_hz] = 0.0
+    return np.fft.irfft(spec, n=len(ext), axis=0)[:n]
 
 
 def high_frequency_rms(x: np.ndarray, dt: float, cutoff_hz: float) -> float:
-    """RMS (in x's unit, rad for angles) over time and axes of the part of x above `cutoff_hz`:
-    the vibration amplitude, which the share alone hides for a nearly still arm."""
-    spec, high, n = _high_band(x, dt, cutoff_hz, "high_frequency_rms")
-    y = np.fft.irfft(np.where(high[:, None], spec, 0.0), n=2 * n, axis=0)[:n]
-    return float(np.sqrt(np.mean(y**2)))
+    """RMS over time and axes of x above `cutoff_hz` (x's unit, rad for angles): the vibration
+    amplitude, which the share alone hides for a nearly still arm."""
+    return float(np.sqrt(np.mean(high_pass(x, dt, cutoff_hz) ** 2)))
+
+
+def high_frequency_share(x: np.ndarray, dt: float, cutoff_hz: float) -> float:
+    """Share (0..1) of x's variance (summed over axes) above `cutoff_hz`; a still arm gives 0."""
+    x = _check_traj(x, 8, "high_frequency_share")
+    total = float(np.var(x, axis=0).sum())
+    if total < 1e-18:  # still (below 1 nrad RMS)
+        return 0.0
+    return min(1.0, float(np.mean(high_pass(x, dt, cutoff_hz) ** 2, axis=0).sum()) / total)
 
 
 def tracking_error(reference: np.ndarray, follower_next: np.ndarray) -> float:

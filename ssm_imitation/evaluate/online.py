@@ -245,6 +245,8 @@ def trial_record(trial: Trial, dt: float, cutoff_hz: float, demos_pos: list[np.n
         "jerk_follower": M.mean_squared_jerk(fol_arm, dt) if long else None,
         "hf_share_reference": M.high_frequency_share(ref_arm, dt, cutoff_hz) if long else None,
         "hf_share_follower": M.high_frequency_share(fol_arm, dt, cutoff_hz) if long else None,
+        "hf_rms_reference": M.high_frequency_rms(ref_arm, dt, cutoff_hz) if long else None,
+        "hf_rms_follower": M.high_frequency_rms(fol_arm, dt, cutoff_hz) if long else None,
         "tracking_rms": M.tracking_error(trial.reference[:, :N_AXES], trial.follower),
         "trajectory_rms": M.trajectory_error(trial.follower, demos_pos) if demos_pos else None,
         "cycles": updown.cycles(trial.follower) if updown is not None else None,
@@ -269,7 +271,8 @@ def summarize(records: list[dict], cutoff_hz: float) -> dict:
     placements = [r["placement_mm"] for r in records if r["placement_mm"] is not None]
     out["placement_mm_max"] = max(placements) if placements else None
     for key in ("saturated", "at_joint_limit", "jerk_reference", "jerk_follower", "hf_share_reference",
-                "hf_share_follower", "tracking_rms", "trajectory_rms", "stops_after_two"):
+                "hf_share_follower", "hf_rms_reference", "hf_rms_follower", "tracking_rms", "trajectory_rms",
+                "stops_after_two"):
         out[key] = _mean(records, key)
     return out
 
@@ -294,7 +297,8 @@ def _demo_references(cfg: DictConfig, demos) -> tuple[list[np.ndarray] | None, M
     leader = [e[(LEADER, POS)].double().numpy()[:, M.ARM] for e in eps]
     cutoff = float(cfg.evaluate.hf_cutoff_hz)
     baseline = {"demo_jerk_reference": float(np.mean([M.mean_squared_jerk(x, period) for x in leader])),
-                "demo_hf_share_reference": float(np.mean([M.high_frequency_share(x, period, cutoff) for x in leader]))}
+                "demo_hf_share_reference": float(np.mean([M.high_frequency_share(x, period, cutoff) for x in leader])),
+                "demo_hf_rms_reference": float(np.mean([M.high_frequency_rms(x, period, cutoff) for x in leader]))}
     if cfg.task.name not in UP_DOWN_TASKS:
         return None, None, baseline
     pos = [e[(FOLLOWER, POS)].double().numpy() for e in eps]

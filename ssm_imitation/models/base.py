@@ -78,14 +78,17 @@ class Encoder(TensorDictModuleBase):
         return (action - self.act_mean) / self.act_std
 
     def normalize_observation(self, obs: torch.Tensor) -> torch.Tensor:
+        """Physical observation -> the network's input scale."""
         return (obs - self.obs_mean) / self.obs_std
 
     def denormalize_action(self, y: torch.Tensor) -> torch.Tensor:
+        """The network's output -> physical action (rad, N*m)."""
         return y * self.act_std + self.act_mean
 
     # -- TorchRL plumbing ---------------------------------------------------------------
     @property
     def float_dtype(self) -> torch.dtype:
+        """The dtype of the model's floats (follows `.double()` / `.float()`)."""
         return self.obs_mean.dtype
 
     def make_tensordict_primer(self) -> TensorDictPrimer:
@@ -94,7 +97,8 @@ class Encoder(TensorDictModuleBase):
                  for k, (shape, dtype) in self.state_spec().items()}
         return TensorDictPrimer(Composite(specs), expand_specs=True)
 
-    def _read_state(self, td: TensorDictBase, lead: tuple[int, ...], batch: int) -> dict[str, torch.Tensor]:
+    def _read_state(self, td: TensorDictBase, batch: int, first_step: bool) -> dict[str, torch.Tensor]:
+        """State tensors [batch, ...] (zeros where a key is missing); `first_step`: of t = 0 only."""
         state = {}
         for k, (shape, dtype) in self.state_spec().items():
             value = td.get(k, None)
@@ -102,8 +106,10 @@ class Encoder(TensorDictModuleBase):
             if value is None:
                 state[k] = torch.zeros(batch, *shape, dtype=dtype)
                 continue
-            if tuple(value.shape[len(lead):]) != tuple(shape):
-                raise ValueError(f"state {k!r} has shape {list(value.shape)}, expected batch {list(lead)} + {list(shape)}")
+            if tuple(value.shape[td.ndim:]) != tuple(shape):
+                raise ValueError(f"state {k!r} has shape {list(value.shape)}, expected batch {list(td.shape)} + {list(shape)}")
+            if first_step:
+                value = value[:, 0] if td.ndim == 2 else value[:1]
             state[k] = value.reshape(batch, *shape).to(dtype)
         return state
 
@@ -122,13 +128,13 @@ class Encoder(TensorDictModuleBase):
             seq_shape = tuple(td.shape) if td.ndim == 2 else (1, td.shape[0])
             nb, nt = seq_shape
             x, reset = x.reshape(nb, nt, -1), is_init.reshape(nb, nt)
-            state = self._read_state(td[..., :1] if td.ndim == 2 else td[:1], tuple(td.shape[:-1]) + (1,), nb)
+            state = self._read_state(td, nb, first_step=True)
             y, nxt = self._sequence(x, reset, state)
             out_lead = tuple(td.shape)
         else:
             lead = tuple(td.shape)
             nb = int(torch.Size(lead).numel())
-            state = self._read_state(td, lead, nb)
+            state = self._read_state(td, nb, first_step=False)
             y, nxt = self._step(x.reshape(nb, -1), is_init.reshape(nb), state)
             out_lead = lead
         td.set(ACTION, self.denormalize_action(y).reshape(*out_lead, self.act_dim))

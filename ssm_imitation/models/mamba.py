@@ -74,13 +74,13 @@ class MambaBlock(nn.Module):
         super().__init__()
         self.d_inner, self.d_state, self.d_conv, self.dt_rank, self.gmlp = d_inner, d_state, d_conv, dt_rank, gmlp
         self.in_proj = nn.Linear(d_model, d_inner * (2 if gmlp else 1), bias=False)
-        self.conv1d = nn.Conv1d(d_inner, d_inner, d_conv, groups=d_inner, bias=True)  # weights only; see _conv
+        self.conv1d = nn.Conv1d(d_inner, d_inner, d_conv, groups=d_inner, bias=True)  # its weights; see _conv
         self.x_proj = nn.Linear(d_inner, dt_rank + 2 * d_state, bias=False)
         self.dt_proj = nn.Linear(dt_rank, d_inner, bias=True)
         std = dt_rank**-0.5
         nn.init.uniform_(self.dt_proj.weight, -std, std)
         dt = torch.exp(torch.rand(d_inner) * (math.log(dt_max) - math.log(dt_min)) + math.log(dt_min)).clamp(min=1e-4)
-        with torch.no_grad():  # softplus(bias) = dt in [dt_min, dt_max] (s), as in Mamba
+        with torch.no_grad():  # softplus(bias) = delta in [dt_min, dt_max] (per model step), as in Mamba
             self.dt_proj.bias.copy_(dt + torch.log(-torch.expm1(-dt)))
         a, learn = initial_a(a_init, d_state)
         a = a.expand(d_inner, d_state).clone()
@@ -93,25 +93,32 @@ class MambaBlock(nn.Module):
 
     @property
     def A(self) -> torch.Tensor:
-        """The diagonal state matrix [d_inner, d_state] (negative, 1/s in units of delta)."""
+        """The diagonal state matrix [d_inner, d_state] (negative; Abar = exp(delta A), delta per model step)."""
         return -torch.exp(self.A_log) if hasattr(self, "A_log") else self.A_fixed
 
     def _conv(self, x, reset, conv0):
-        """Causal depthwise conv that sees no input from before a reset; also the next conv state."""
+        """Causal depthwise conv that sees no input from before a reset; also the next conv state.
+
+        x [B, T, C], conv0 [B, C, K-1] -> conv output [B, T, C] and the last K-1 inputs after each
+        step [B, T, C, K-1]. Written as K shifted multiply-adds (faster than conv1d at these sizes).
+        """
         nb, nt, _ = x.shape
         k = self.d_conv
         conv0 = conv0 * (~reset[:, 0]).to(x.dtype)[:, None, None]
         ext = torch.cat([conv0.transpose(1, 2), x], dim=1)  # [B, K-1+T, C]
-        win = ext.unfold(1, k, 1)  # [B, T, C, K] view: window t holds inputs t-K+1 .. t
-        if not bool(reset[:, 1:].any()):  # resets at t = 0 only (conv0 zeroed above): one conv1d
-            return F.conv1d(ext.transpose(1, 2), self.conv1d.weight, self.conv1d.bias,
-                            groups=self.d_inner).transpose(1, 2), win[..., 1:]
-        t_idx = torch.arange(nt)
-        seg_start = torch.where(reset, t_idx, -k).cummax(dim=1).values  # last reset at or before t
-        src = t_idx[:, None] - (k - 1) + torch.arange(k)  # [T, K] time of each tap
-        win = win * (src[None] >= seg_start[..., None]).to(x.dtype)[:, :, None, :]
+        taps = [ext[:, j:j + nt] for j in range(k)]  # tap j holds the input of step t-K+1+j
+        if bool(reset[:, 1:].any()):  # an episode starts inside a row: hide the inputs before it
+            t_idx = torch.arange(nt)
+            seg_start = torch.where(reset, t_idx, -k).cummax(dim=1).values  # last reset at or before t
+            taps = [tap * (t_idx - (k - 1) + j >= seg_start).to(x.dtype)[..., None] for j, tap in enumerate(taps)]
+            state = torch.stack(taps[1:], dim=-1)
+        else:
+            state = ext.unfold(1, k, 1)[..., 1:]  # a view
         w = self.conv1d.weight[:, 0, :]  # [C, K]
-        return (win * w).sum(-1) + self.conv1d.bias, win[..., 1:]
+        y = self.conv1d.bias + taps[0] * w[:, 0]
+        for j in range(1, k):
+            y = y + taps[j] * w[:, j]
+        return y, state
 
     def forward(self, u, reset, h0, conv0):
         """u [B, T, d_model] -> (u + block(u) [B, T, d_model], h trace [B, T, C, N], conv state [B, T, C, K-1])."""
@@ -205,15 +212,28 @@ class Mamba(Encoder):
         h_in, c_in = ssm.detach().numpy(), conv.detach().numpy()
         h_out, c_out = np.empty_like(h_in), np.empty_like(c_in)
         rs = np.zeros(xn.shape[0], dtype=np.bool_) if reset is None else reset.detach().numpy()
-        u = xn @ w[0].T + w[1]
+        u = _linear(xn, w[0], w[1])
         for i, blk in enumerate(self.blocks):
             in_w, conv_w, conv_b, x_w, dt_w, dt_b, a, d_skip, out_w = w[2 + 9 * i: 11 + 9 * i]
             a = -np.exp(a) if hasattr(blk, "A_log") else a
             _block_step(u, in_w, conv_w, conv_b, x_w, dt_w, dt_b, a, d_skip, out_w, h_in[:, i], c_in[:, i],
                         rs, blk.gmlp, h_out[:, i], c_out[:, i])
         ws, bs = w[-6:-3], w[-3:]
-        y = ((u @ ws[0].T + bs[0]) @ ws[1].T + bs[1]) @ ws[2].T + bs[2]
+        y = _linear(_linear(_linear(u, ws[0], bs[0]), ws[1], bs[1]), ws[2], bs[2])
         return torch.from_numpy(y), torch.from_numpy(h_out), torch.from_numpy(c_out)
+
+
+@numba.njit(cache=True)
+def _linear(x, w, b):
+    """x [B, n_in] @ w.T [n_in, n_out] + b (one compiled call: tiny matrices, no numpy overhead)."""
+    out = np.empty((x.shape[0], w.shape[0]), dtype=x.dtype)
+    for i in range(x.shape[0]):
+        for o in range(w.shape[0]):
+            acc = b[o]
+            for j in range(w.shape[1]):
+                acc += w[o, j] * x[i, j]
+            out[i, o] = acc
+    return out
 
 
 @numba.njit(cache=True)

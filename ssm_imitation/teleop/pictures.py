@@ -51,7 +51,7 @@ def plot_signals(demos, path: Path, n: int = 3) -> Path:
     return path
 
 
-def render_stills(cfg, folder: Path, meta: dict, path: Path, size: tuple[int, int] = (360, 480)) -> Path:
+def render_stills(cfg, meta: dict, path: Path, size: tuple[int, int] = (360, 480)) -> Path:
     """Re-simulate demonstration 0 from its seed and render the scene at its key moments."""
     import matplotlib
 
@@ -110,7 +110,7 @@ def save_pictures(cfg, folder: Path, meta: dict) -> list[Path]:
 
     out = []
     for name, make in ((SIGNALS_PNG, lambda p: plot_signals(load_demos(folder), p)),
-                       (STILLS_PNG, lambda p: render_stills(cfg, folder, meta, p))):
+                       (STILLS_PNG, lambda p: render_stills(cfg, meta, p))):
         tmp = folder / f".{name}.{os.getpid()}.tmp.png"
         try:
             make(tmp)

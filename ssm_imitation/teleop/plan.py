@@ -25,7 +25,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import yaml
 
 from ssm_imitation.envs.paths import tasks_dir

@@ -24,7 +24,7 @@ import json
 import logging
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -63,7 +63,6 @@ class TrainResult:
     fit_episodes: list[int]
     val_episodes: list[int]
     resumed_from_epoch: int | None = None  # epochs already done when this call started
-    info: dict = field(default_factory=dict)
 
     def summary(self) -> dict:
         """Plain-data summary for metrics.json."""
@@ -264,4 +263,4 @@ def train(cfg: DictConfig, demos, run_dir: str | Path) -> TrainResult:
     log.info("trained %d epochs, best val %.5f at epoch %d", len(history), best["val_loss"], best["epoch"])
     return TrainResult(model=model, checkpoint=run_dir / MODEL_FILE, history=history, best_epoch=best["epoch"],
                        best_val_loss=best["val_loss"], fit_episodes=fit_ids, val_episodes=val_ids,
-                       resumed_from_epoch=resumed_from, info={"train_key": key})
+                       resumed_from_epoch=resumed_from)
