@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import subprocess
@@ -78,3 +79,11 @@ def test_joblib_multirun_runs_two_jobs(data_root, tmp_path):
     assert len(jobs) == 2
     assert sorted(OmegaConf.load(j / "config.yaml").train.lr for j in jobs) == [0.001, 0.002]
     assert all(json.loads((j / "metrics.json").read_text())["offline"]["n_trials"] == 2 for j in jobs)
+    # the sweep summary lists both jobs with their overrides and RMSE
+    spec = importlib.util.spec_from_file_location("sweep_report", ROOT / "tools" / "sweep_report.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    text = tool.sweep_report(tmp_path)
+    rmse = [json.loads((j / "metrics.json").read_text())["offline"]["rmse"] for j in jobs]
+    assert "| lstm (w20) |" in text and "train.lr=0.001" in text and "train.lr=0.002" in text
+    assert all(f"{r['mean']:.3f} ± {r['std']:.3f}" in text for r in rmse)

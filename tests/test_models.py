@@ -80,7 +80,8 @@ def test_step_by_step_equals_sequence(name, grad):
 @pytest.mark.parametrize("name", ["mamba", "lstm", "transformer_w5", "transformer_full"])
 def test_chunks_with_carried_state_equal_one_sequence(name):
     model = make(name)
-    obs, is_init = episodes(2, 200 if name.startswith("mamba") else 60, resets=[(1, 47)])
+    # a reset inside a chunk (row 1) and one on a chunk's first step with a carried state (row 0)
+    obs, is_init = episodes(2, 200 if name.startswith("mamba") else 60, resets=[(1, 47), (0, 40)])
     with torch.no_grad():
         whole = run_sequence(model, obs, is_init)[ACTION]
         state, parts = None, []

@@ -75,7 +75,7 @@ def ref_scan_zoh(x, delta, a, b, c):
 
 def ref_scan_euler(x, delta, a, b, c):
     """mambapy's own selective_scan (Euler B), without the D term."""
-    return RefBlock.selective_scan(None, x, delta, a, b, c, torch.zeros(x.shape[-1]))
+    return RefBlock.selective_scan(None, x, delta, a, b, c, torch.zeros(x.shape[-1]))  # does not use self
 
 
 def ours_scan(x, delta, a, b, c):

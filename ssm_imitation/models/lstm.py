@@ -7,7 +7,6 @@ its documented convention), which is what truncated BPTT carries to the next chu
 
 from __future__ import annotations
 
-import torch
 from tensordict import TensorDict
 from torch import nn
 from torchrl.modules import LSTMModule, set_recurrent_mode

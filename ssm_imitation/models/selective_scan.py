@@ -15,7 +15,6 @@ compiled loop over time without transcendental functions, parallel over the batc
 
 from __future__ import annotations
 
-import math
 import os
 
 import numba
