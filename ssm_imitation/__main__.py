@@ -108,7 +108,7 @@ def run(cfg: DictConfig, run_dir: Path, choices: dict) -> dict:
             demos = demos or _demos(cfg, demos_folder)
             offline = evaluate_offline(policy, demos, cfg, run_dir)
             metrics = update_metrics(run_dir, "offline", {"key": key, **offline})
-            log.info("offline RMSE %.4f ± %.4f", offline["rmse"]["mean"], offline["rmse"]["std"])
+            log.info("offline RMSE %.4f (mean over %d test demos)", offline["rmse"]["mean"], offline["n_trials"])
     if "evaluate_online" in stages:
         online_key = _key(key, OmegaConf.to_container(cfg.evaluate, resolve=True))
         if metrics.get("online", {}).get("key") == online_key:

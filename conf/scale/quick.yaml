@@ -1,9 +1,10 @@
 # @package _global_
-# Smoke-run scale: a few demos, a few epochs, a few trials. Everything still runs for real.
+# Smoke-run scale (`scale=quick`): 5 demos (3 train, 2 test, so a std), 10 epochs, 2 closed-loop
+# trials. Everything still runs for real; about half a minute with cached demos.
 collect:
-  n_demos: 4
+  n_demos: 5
   n_train: 3
 train:
-  epochs: 3
+  epochs: 10
 evaluate:
   trials: 2

@@ -186,8 +186,6 @@ def train(cfg: DictConfig, demos, run_dir: str | Path) -> TrainResult:
     A finished run of the same config in `run_dir` is returned without training again; an
     unfinished one resumes from `train_state.pt`.
     """
-    from ssm_imitation.report.figures import plot_loss_curve
-
     run_dir = Path(run_dir)
     tc = cfg.train
     if int(tc.epochs) < 1 or int(tc.batch_size) < 1 or int(tc.checkpoint_every) < 1:
@@ -198,9 +196,20 @@ def train(cfg: DictConfig, demos, run_dir: str | Path) -> TrainResult:
     fit_ids, val_ids = split_train_val(list(by_id), float(tc.val_fraction), int(cfg.seed))
     fit, val = [by_id[i] for i in fit_ids], [by_id[i] for i in val_ids]
     check_lengths(cfg, fit + val)
+    threads = torch.get_num_threads()
     if tc.num_threads:
         torch.set_num_threads(int(tc.num_threads))
+    try:
+        return _fit(cfg, run_dir, key, fit_ids, val_ids, fit, val)
+    finally:
+        torch.set_num_threads(threads)
 
+
+def _fit(cfg: DictConfig, run_dir: Path, key: str, fit_ids, val_ids, fit, val) -> TrainResult:
+    """The training loop of `train` (resume, epochs, checkpoints, loss curve)."""
+    from ssm_imitation.report.figures import plot_loss_curve
+
+    tc = cfg.train
     torch.manual_seed(derive_seed(int(cfg.seed), "train", "init"))
     model = instantiate(cfg.model)
     model.set_normalization(*normalization_stats(fit, int(tc.horizon)))

@@ -1,7 +1,0 @@
-# Up-and-down motion repeated for 10 s.
-name: up_down_repetitive
-env_name: UpDownRepetitive            # robosuite environment registered by ssm_imitation.envs
-control_period: 0.1       # model period of the demonstrations and of training (s)
-max_duration: 12.0        # episode limit (s)
-max_steps: ${ssm.steps:${task.max_duration},${task.control_period}}  # episode limit in model steps
-placement_noise: 0.005    # object placement error bound (m)

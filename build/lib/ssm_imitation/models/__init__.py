@@ -1,8 +1,0 @@
-"""Motion encoders as TensorDict modules: `Mamba`, `LSTM`, `Transformer` (see `base.Encoder`)."""
-
-from ssm_imitation.models.base import Encoder
-from ssm_imitation.models.lstm import LSTM
-from ssm_imitation.models.mamba import Mamba
-from ssm_imitation.models.transformer import Transformer
-
-__all__ = ["Encoder", "LSTM", "Mamba", "Transformer"]
