@@ -390,6 +390,17 @@ def test_policy_drives_follower_in_env(env):
     assert np.abs(d.ctrl).max() <= 10.6
 
 
+def test_policy_reference_is_clipped_to_joint_and_torque_limits(env):
+    env.reset()
+    ctrl = env.robots[0].composite_controller
+    ctrl.set_reference(PolicyReference("hold"))
+    low, high = ctrl.action_limits
+    wild = np.concatenate([np.full(8, 70.0), np.full(8, -1600.0)])  # a diverging policy's command
+    env.step(wild)
+    np.testing.assert_allclose(ctrl.reference.sample(ctrl.time), np.clip(wild, low, high))
+    assert np.all(ctrl.reference.sample(ctrl.time)[:8] == high[:8])
+
+
 def test_saturation_is_reported_and_enforced(env):
     env.reset()
     ctrl = env.robots[0].composite_controller

@@ -107,7 +107,9 @@ def test_failure_kind_order():
     assert failure_kind(lying, TrialHistory(), 0.26, below_table=True) == "dropped"
     assert failure_kind(lying, TrialHistory(moved=True), 0.26, below_table=False) == "tipped"
     assert failure_kind(away, TrialHistory(moved=True, saturated=True), 0.26, below_table=False) == "outside"
-    assert failure_kind(away, TrialHistory(saturated=True), 0.26, below_table=False) == "saturation"
+    assert failure_kind(away, TrialHistory(saturated=True, saturated_periods=5, periods=20), 0.26, below_table=False) == "saturation"
+    brief = TrialHistory(saturated=True, saturated_periods=1, periods=200)  # one step at the limit (a grasp)
+    assert failure_kind(away, brief, 0.26, below_table=False) == "timeout"
     assert failure_kind(away, TrialHistory(), 0.26, below_table=False) == "timeout"  # never picked up
     assert failure_kind(held, TrialHistory(moved=True), 0.26, below_table=False) == "timeout"  # still carrying
     assert failure_kind(held, TrialHistory(), 0.26, below_table=False) in FAILURE_KINDS

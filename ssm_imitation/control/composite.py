@@ -163,7 +163,8 @@ class BilateralCompositeController(CompositeController):
         self._action_split_indexes[PART] = (0, 2 * N_AXES)
 
     def set_goal(self, all_action):
-        self.part.set_goal(all_action)
+        """Policy reference, clipped to the joint ranges (rad) and servo torque limits (N*m)."""
+        self.part.set_goal(np.clip(all_action, *self._limits))
 
     def reset(self):
         self.part.reset_goal()

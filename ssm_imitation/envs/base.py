@@ -253,7 +253,7 @@ class TaskEnv(ManipulationEnv):
 
     def _post_action(self, action):
         """Saturation flag, horizon, and the trial outcome (one contact query)."""
-        self.history.saturated |= bool(self.robots[0].composite_controller.saturated())
+        self.history.count_period(bool(self.robots[0].composite_controller.saturated()))
         self.done = self.timestep >= self.horizon and not self.ignore_done
         ok, why = self._outcome()
         return float(ok), self.done, {"success": ok, "failure_kind": why}
@@ -323,7 +323,7 @@ class TaskEnv(ManipulationEnv):
     def _outcome(self) -> tuple[bool, str | None]:
         """(success, failure kind) at the current state; see success() and failure_kind()."""
         if self.item is None:
-            return False, ("saturation" if self.history.saturated else None)
+            return False, ("saturation" if self.history.saturation_failed else None)
         state, limit = self.object_state(), self.task_cfg["tilt_limit"]
         below = bool(state.pos[2] < TABLE_TOP_Z - BELOW_TABLE)
         return detect.success(state, limit), detect.failure_kind(state, self.history, limit, below)
@@ -334,7 +334,8 @@ class TaskEnv(ManipulationEnv):
 
     def failure_kind(self) -> str | None:
         """Why the trial failed if it ended now (detect.FAILURE_KINDS), None on success. Motion-only
-        tasks have no success criterion: "saturation" if a torque limit was hit, else None."""
+        tasks have no success criterion: "saturation" if the torque limits bound for a sustained share
+        of the trial (detect.SATURATION_SHARE), else None."""
         return self._outcome()[1]
 
 

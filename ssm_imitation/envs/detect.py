@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 FAILURE_KINDS = ("dropped", "tipped", "outside", "not_released", "timeout", "saturation")
+SATURATION_SHARE = 0.1  # share of control periods at a torque limit that makes saturation the failure kind
 DROP_AIRBORNE_TIME = 0.08  # free flight after a gripper touch that counts as a drop (s): a 3 cm fall
 MOVED_DISTANCE = 0.02  # displacement from the initial place that counts as "moved" (m)
 
@@ -44,6 +45,20 @@ class TrialHistory:
     dropped: bool = False  # the object flew free for DROP_AIRBORNE_TIME after a gripper touch
     moved: bool = False  # the object left its initial place by more than MOVED_DISTANCE
     saturated: bool = False  # some axis hit its torque limit
+    saturated_periods: int = 0  # control periods in which some axis hit its torque limit
+    periods: int = 0  # control periods run
+
+    def count_period(self, saturated: bool) -> None:
+        """Record one control period and whether a torque limit was hit in it."""
+        self.saturated |= saturated
+        self.saturated_periods += int(saturated)
+        self.periods += 1
+
+    @property
+    def saturation_failed(self) -> bool:
+        """The torque limits bound for a sustained share of the trial (SATURATION_SHARE), not a
+        brief hit such as the gripper's torque-speed limit at a grasp or a first-step jump."""
+        return self.saturated and self.saturated_periods >= SATURATION_SHARE * max(self.periods, 1)
     touched: bool = False  # the gripper has touched the object
     airborne_since: float | None = None  # time (s) the object lost all contacts after a touch
 
@@ -76,7 +91,8 @@ def failure_kind(state: ObjectState, history: TrialHistory, tilt_limit: float, b
     """Why the trial has failed if it ends now (None on success). First matching reason wins:
     dropped (fell free, or off the table), tipped (tilt beyond the bound), not_released (upright in
     the target but still touched or gripped), outside (moved, released, not in the target),
-    saturation (a torque limit was hit and nothing above applies), timeout (none of these: never
+    saturation (torque limits bound in >= SATURATION_SHARE of the control periods and nothing
+    above applies), timeout (none of these: never
     picked up, still carrying, ...)."""
     if success(state, tilt_limit):
         return None
@@ -88,6 +104,6 @@ def failure_kind(state: ObjectState, history: TrialHistory, tilt_limit: float, b
         return "not_released"
     if history.moved and released(state):
         return "outside"
-    if history.saturated:
+    if history.saturation_failed:
         return "saturation"
     return "timeout"
