@@ -5,7 +5,8 @@
 Reads every job folder's metrics.json and .hydra/overrides.yaml and writes `sweep_report.md` in
 the sweep folder: a Table I layout (encoder rows x task columns, offline RMSE in rad and N*m
 together, mean ± std over test demos) and one line per job with its overrides, the offline RMSE
-and, when the closed-loop stage ran, the success count.
+the success count when the closed-loop stage ran, and for Mamba the spread of its state h (the
+A-sweep analysis of the paper).
 """
 
 from __future__ import annotations
@@ -47,11 +48,14 @@ def sweep_report(sweep_dir: Path) -> str:
     lines = [f"# Sweep {sweep_dir}", "", "Offline RMSE, angles (rad) and torques (N·m) together, mean ± std over test demos.", "",
              "| model | " + " | ".join(tasks) + " |", "|---|" + "---|" * len(tasks)]
     lines += [f"| {label} | " + " | ".join(row.get(t, "–") for t in tasks) + " |" for label, row in cells.items()]
-    lines += ["", "| job | overrides | offline RMSE | closed-loop successes |", "|---|---|---|---|"]
+    lines += ["", "| job | overrides | offline RMSE | closed-loop successes | Mamba h: std over time / between trials |",
+              "|---|---|---|---|---|"]
     for name, m, overrides in jobs:
         online = m.get("online")
         success = f"{online['successes']}/{online['trials']}" if online and "successes" in online else "–"
-        lines.append(f"| {name} | `{' '.join(overrides)}` | {_pm(m.get('offline', {}).get('rmse'))} | {success} |")
+        sr = m.get("offline", {}).get("state_response")
+        spread = f"{sr['std_over_time']:.3g} / {sr['std_between_trials'] or float('nan'):.3g}" if sr else "–"
+        lines.append(f"| {name} | `{' '.join(overrides)}` | {_pm(m.get('offline', {}).get('rmse'))} | {success} | {spread} |")
     return "\n".join(lines) + "\n"
 
 

@@ -17,6 +17,7 @@ import torch
 from omegaconf import DictConfig
 
 from ssm_imitation.keys import EPISODE, N_AXES, TIME
+from ssm_imitation.evaluate.state_response import state_responses
 from ssm_imitation.train.sequences import predict_episodes
 
 PREDICTION_PNG = "figures/offline_prediction.png"
@@ -32,7 +33,8 @@ def evaluate_offline(model, demos, cfg: DictConfig, run_dir: str | Path | None =
     """RMSE of `model` on `demos`' test split; with `run_dir`, also the prediction figure.
 
     Returns {"n_trials", "episodes", "horizon_steps", "rmse" (rad and N*m together), "rmse_pos_rad",
-    "rmse_torque_nm", "rmse_normalised"}, each RMSE as {"mean", "std", "per_trial"}.
+    "rmse_torque_nm", "rmse_normalised"}, each RMSE as {"mean", "std", "per_trial"}, and for Mamba
+    "state_response" (evaluate/state_response.py).
     """
     horizon = int(cfg.train.horizon)
     episodes = demos.episodes("test")
@@ -62,4 +64,7 @@ def evaluate_offline(model, demos, cfg: DictConfig, run_dir: str | Path | None =
                         f"test demo {ids[0]}: leader predicted {horizon} step(s) ahead, RMSE {rows['rmse'][0]:.3f}",
                         Path(run_dir) / PREDICTION_PNG)
         result["figure"] = PREDICTION_PNG
+    states = state_responses(model, episodes, run_dir)
+    if states is not None:
+        result["state_response"] = states
     return result

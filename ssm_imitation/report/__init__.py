@@ -70,6 +70,13 @@ def write_report(run_dir: str | Path, metrics: dict) -> Path:
                   f"| angles (rad) | {_pm(o['rmse_pos_rad'])} |",
                   f"| torques (N·m) | {_pm(o['rmse_torque_nm'])} |",
                   f"| normalised | {_pm(o['rmse_normalised'])} |", ""]
+        if "state_response" in o:  # Mamba: the paper's state-response analysis
+            sr = o["state_response"]
+            between = "n/a (one trial)" if sr["std_between_trials"] is None else f"{sr['std_between_trials']:.4g}"
+            lines += ["State h on the test demos (paper Fig. \"time responses of variables in state space\"): "
+                      f"std over time {sr['std_over_time']:.4g}, std between trials {between}, mean |h| "
+                      f"{sr['mean_abs']:.4g}; A per state axis (mean over channels) "
+                      f"{', '.join(f'{a:.3g}' for a in sr['a_per_axis']['mean'])}.", ""]
     if "online" in metrics:
         lines += ["## Closed loop (paper Table II)", ""]
         table = run_dir / ONLINE_TABLE

@@ -52,3 +52,22 @@ def plot_prediction(time_s: np.ndarray, recorded: np.ndarray, predicted: np.ndar
     axes[0, 0].legend(fontsize=7, loc="upper right")
     fig.suptitle(title)
     return _save(fig, path)
+
+
+def plot_state_response(times: list[np.ndarray], traces: list[np.ndarray], a_mean: list[float],
+                        path: str | Path) -> Path:
+    """Mamba state h over time, one panel per state axis; `traces[i]` [T_i, channels, d_state] of
+    trial i (the first trial bold, the others thin), one colour per inner channel."""
+    d_state = traces[0].shape[-1]
+    fig, axes = plt.subplots(1, d_state, figsize=(3.2 * d_state, 3), sharex=True, layout="constrained", squeeze=False)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for n, ax in enumerate(axes[0]):
+        for i, (t, h) in enumerate(zip(times, traces)):
+            for c in range(h.shape[1]):
+                ax.plot(t, h[:, c, n], color=colours[c % len(colours)], lw=1.4 if i == 0 else 0.5,
+                        alpha=1.0 if i == 0 else 0.5, label=f"channel {c}" if i == 0 else None)
+        ax.set(title=f"state axis {n} (A ≈ {a_mean[n]:.2f})", xlabel="time (s)")
+        ax.tick_params(labelsize=7)
+    axes[0, 0].set_ylabel("h (block 0)")
+    axes[0, 0].legend(fontsize=6)
+    return _save(fig, path)
