@@ -59,3 +59,15 @@ def test_app_prints_composed_config(model):
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert f"_target_: ssm_imitation.models.{MODELS[model].__name__}" in out.stdout
+
+
+ROWS = [(d.name, p.stem) for d in sorted((conf_dir() / "experiment").glob("*_row")) for p in sorted(d.glob("*.yaml"))]
+
+
+@pytest.mark.parametrize("group,row", ROWS, ids=[f"{g}={r}" for g, r in ROWS])
+def test_every_experiment_row_builds_its_encoder(group, row):
+    cfg = compose([f"+experiment/{group}={row}", "task=cup_placing"])
+    OmegaConf.resolve(cfg)
+    encoder = hydra.utils.instantiate(cfg.model)
+    assert type(encoder).__name__.lower() == row.split("_")[0]
+    assert cfg.window.name == row.split("_")[1]

@@ -1,0 +1,7 @@
+# @package _global_
+# Table II row: Mamba, w=20, trained at 100 ms, executed at 25 ms ("4x speed").
+defaults:
+  - /model: mamba
+  - override /window: w20
+evaluate:
+  control_period: 0.025
