@@ -123,6 +123,31 @@ def test_transformer_sees_only_its_context():
             assert ((out - base).abs().max() > 1e-6) == changes
 
 
+@pytest.mark.parametrize("mode", ["train_no_dropout", "eval", "eval_grad"])
+def test_transformer_last_row_path_equals_full_encoder_pass(mode):
+    """The last layer run for the used rows only == the last rows of nn.TransformerEncoder on all rows."""
+    torch.manual_seed(0)
+    model = Transformer(context=5, dropout=0.0 if mode == "train_no_dropout" else 0.25).double()
+    model.train(mode == "train_no_dropout")
+    inputs = []  # (h, additive mask) that layer 0 receives: the encoder's input
+    hook = model.layers.layers[0].register_forward_pre_hook(
+        lambda _, args, kwargs: inputs.append((args[0], kwargs["src_mask"])), with_kwargs=True)
+    obs, is_init = episodes(2, 9, resets=[(1, 6)])
+    with torch.set_grad_enabled(mode != "eval"):
+        state = {}
+        for t in range(3):  # steps (T = 1) of a filling context: the one-pass branch, 1, 2, 3 rows
+            step = model(TensorDict({OBSERVATION: obs[:, t], IS_INIT: is_init[:, t], **state}, [2]))
+            state = {k: step[NEXT, k] for k in model.state_spec()}
+        seq = run_sequence(model, obs, is_init)  # windows cut by the capacity: one pass per window
+        hook.remove()
+        (step_h, step_mask), (win_h, win_mask) = inputs[2], inputs[3]
+        assert step_h.shape == (2, 3, 32) and win_h.shape == (18, 5, 32)
+        full_step = model.head(model.layers(step_h, mask=step_mask))[:, -1]
+        full_seq = model.head(model.layers(win_h, mask=win_mask))[:, -1]
+    assert (model.normalize_action(step[ACTION]) - full_step).abs().max() < 1e-12
+    assert (model.normalize_action(seq[ACTION]).reshape(18, 16) - full_seq).abs().max() < 1e-12
+
+
 def _oracle_scan(x, delta, a, b, c, h0, reset):
     """Independent reference: the ZOH recursion step by step."""
     h, ys, hs = h0, [], []

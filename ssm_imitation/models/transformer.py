@@ -10,6 +10,8 @@ steps). Step mode keeps that window as state (`recurrent_state_context` [capacit
 normalised inputs, newest last, and `recurrent_state_fill` [1], how many of its rows are
 valid) and reruns the Transformer on it: O(capacity) per step. Sequence mode computes the same
 numbers: one causal pass when no window is cut by the capacity, otherwise one pass per window.
+The last encoder layer, the final LayerNorm and the head run only for the rows whose output is
+used (a window's last row; a step's one row), with keys and values from every row.
 """
 
 from __future__ import annotations
@@ -31,6 +33,17 @@ def sinusoidal_positions(n: int, d: int) -> torch.Tensor:
     table[:, 0::2] = torch.sin(pos * freq)
     table[:, 1::2] = torch.cos(pos * freq)[:, : d // 2]
     return table.float()
+
+
+def _last_rows(layer: nn.TransformerEncoderLayer, h: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """What the pre-LN `layer` outputs for the last rows of h [N, L, d]: their number is the query
+    length of `mask` [N * heads, n_out, L] (additive). Keys and values are all L rows; the same
+    weights, dropouts and activation as `layer(h, src_mask=full mask)[:, -n_out:]`."""
+    n_out = mask.shape[1]
+    kv = layer.norm1(h)
+    attn = layer.self_attn(kv[:, -n_out:], kv, kv, attn_mask=mask, need_weights=False)[0]
+    x = h[:, -n_out:] + layer.dropout1(attn)
+    return x + layer.dropout2(layer.linear2(layer.dropout(layer.activation(layer.linear1(layer.norm2(x))))))
 
 
 class Transformer(Encoder):
@@ -55,11 +68,12 @@ class Transformer(Encoder):
     def state_spec(self):
         return {TRANSFORMER_CONTEXT: ((self.capacity, self.obs_dim), None), TRANSFORMER_FILL: ((1,), torch.int64)}
 
-    def _attend(self, rows: torch.Tensor, row_start: torch.Tensor) -> torch.Tensor:
+    def _attend(self, rows: torch.Tensor, row_start: torch.Tensor, n_out: int) -> torch.Tensor:
         """rows [N, L, obs], row_start [N, L] (index of the first row of each row's window).
 
         A row is valid when its index >= its row_start; it attends to earlier valid rows with
-        the same row_start, at positions index - row_start. Returns the head output [N, L, act].
+        the same row_start, at positions index - row_start. Returns the head output of the last
+        `n_out` rows [N, n_out, act]: the rows before them only serve as keys and values.
         """
         n, length, _ = rows.shape
         idx = torch.arange(length)
@@ -68,8 +82,13 @@ class Transformer(Encoder):
         h = self.inp(rows) + self.positions[pos].to(rows.dtype)
         allowed = (idx[None, :, None] >= idx[None, None, :]) & valid[:, None, :] & (row_start[:, :, None] == row_start[:, None, :])
         allowed = allowed | torch.eye(length, dtype=torch.bool)  # invalid rows see themselves: no NaN
-        mask = (~allowed).repeat_interleave(self.n_heads, dim=0)  # True = may not attend
-        return self.head(self.layers(h, mask=mask))
+        # additive mask as nn.TransformerEncoder makes it from a bool one: -inf = may not attend
+        mask = torch.zeros(allowed.shape, dtype=h.dtype).masked_fill_(~allowed, float("-inf"))
+        mask = mask.repeat_interleave(self.n_heads, dim=0)
+        *early, last = self.layers.layers
+        for layer in early:
+            h = layer(h, src_mask=mask)
+        return self.head(self.layers.norm(_last_rows(last, h, mask[:, -n_out:])))
 
     def _sequence(self, x, reset, state):
         nb, nt, _ = x.shape
@@ -87,8 +106,8 @@ class Transformer(Encoder):
             rows = ext[:, cap - m:]
             buf_start = (cap - fill - (cap - m)).expand(m, nb).T
             row_start = torch.cat([buf_start, first - (cap - m)], dim=1)
-            y = self._attend(rows, row_start)[:, m:]
+            y = self._attend(rows, row_start, nt)
         else:  # one pass per window of at most `cap` rows
             y = self._attend(windows.reshape(nb * nt, cap, -1),
-                             (start - (e_t - cap + 1)).reshape(-1, 1).expand(-1, cap))[:, -1].reshape(nb, nt, -1)
+                             (start - (e_t - cap + 1)).reshape(-1, 1).expand(-1, cap), 1).reshape(nb, nt, -1)
         return y, {TRANSFORMER_CONTEXT: windows, TRANSFORMER_FILL: new_fill[..., None]}
