@@ -85,5 +85,5 @@ def test_joblib_multirun_runs_two_jobs(data_root, tmp_path):
     spec.loader.exec_module(tool)
     text = tool.sweep_report(tmp_path)
     rmse = [json.loads((j / "metrics.json").read_text())["offline"]["rmse"] for j in jobs]
-    assert "| lstm (w20) |" in text and "train.lr=0.001" in text and "train.lr=0.002" in text
+    assert "| lstm (w20), train.lr=0.001 |" in text and "| lstm (w20), train.lr=0.002 |" in text  # one row each
     assert all(f"{r['mean']:.3f} ± {r['std']:.3f}" in text for r in rmse)

@@ -22,6 +22,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from ssm_imitation.data.atomic import atomic_write_text  # noqa: E402
 
 
+# Overrides already in a row's label or its column, or not naming a row at all.
+_NOT_A_ROW = {"experiment", "stages", "task", "a_init", "window", "model", "experiment/table1_row",
+              "experiment/table2_row", "hydra/launcher"}
+
+
 def _pm(stat: dict | None) -> str:
     if not stat:
         return "–"
@@ -41,9 +46,12 @@ def sweep_report(sweep_dir: Path) -> str:
         raise SystemExit(f"no job folders with metrics.json under {sweep_dir}")
     tasks = list(dict.fromkeys(m["run"]["task"] for _, m, _ in jobs))
     cells: dict[str, dict[str, str]] = {}
-    for _, m, _ in jobs:
+    common = set.intersection(*(set(o) for _, _, o in jobs))
+    for _, m, overrides in jobs:
         run = m["run"]
         label = f"{run['model']} ({run['window']})" + (f", A {run['a_init']}" if run.get("a_init") not in (None, "learned") else "")
+        swept = [o for o in overrides if o not in common and o.split("=")[0].lstrip("+~") not in _NOT_A_ROW]
+        label += "".join(f", {o}" for o in swept)  # what else tells this job apart, e.g. model.d_state=8
         cells.setdefault(label, {})[run["task"]] = _pm(m.get("offline", {}).get("rmse"))
     lines = [f"# Sweep {sweep_dir}", "", "Offline RMSE, angles (rad) and torques (N·m) together, mean ± std over test demos.", "",
              "| model | " + " | ".join(tasks) + " |", "|---|" + "---|" * len(tasks)]
