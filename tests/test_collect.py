@@ -15,16 +15,13 @@ import sys
 import time
 from pathlib import Path
 
-if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
-    os.environ.setdefault("MUJOCO_GL", "egl")  # before any import of mujoco (torchrl imports it): stills render headless
+import numpy as np
+import pytest
+import torch
+from omegaconf import OmegaConf
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-import torch  # noqa: E402
-from omegaconf import OmegaConf  # noqa: E402
-
-from ssm_imitation.config import compose, conf_dir  # noqa: E402
-from ssm_imitation.keys import FOLLOWER, LEADER, POS, TORQUE  # noqa: E402
+from ssm_imitation.config import compose, conf_dir
+from ssm_imitation.keys import FOLLOWER, LEADER, POS, TORQUE
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = ["task=up_down_twice", "task.max_duration=2.0", "collect.n_demos=3", "collect.n_train=2", "collect.pictures=false"]
