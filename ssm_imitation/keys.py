@@ -37,6 +37,10 @@ FEATURES = "features"  # an encoder's hidden features inside its own tensordict 
 LPF_STATE = "recurrent_state_lpf"  # [16] low-pass filtered action of the previous step (evaluate.lpf_tau)
 
 
+# Why a trial failed (the task envs detect them, the closed-loop evaluation tallies them), in this order.
+FAILURE_KINDS = ("dropped", "tipped", "outside", "not_released", "timeout", "saturation")
+
+
 def signal_key(side: str, signal: str) -> tuple[str, str]:
     """Nested key of one recorded signal, e.g. ("follower", "torque")."""
     if side not in (FOLLOWER, LEADER) or signal not in SIGNALS:

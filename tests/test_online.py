@@ -64,12 +64,6 @@ def test_wilson_interval_matches_hand_computed_values():
         wilson_interval(0, 0)
 
 
-def test_failure_kinds_are_the_task_envs():
-    from ssm_imitation.envs.detect import FAILURE_KINDS as ENV_KINDS
-
-    assert FAILURE_KINDS == ENV_KINDS
-
-
 def test_failure_tally_counts_every_kind_and_rejects_unknown():
     tally = failure_tally([None, "dropped", "timeout", "dropped", None])
     assert list(tally) == list(FAILURE_KINDS)

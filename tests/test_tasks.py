@@ -11,7 +11,8 @@ import robosuite.utils.binding_utils as binding_utils
 
 from ssm_imitation.config import compose
 from ssm_imitation.envs import make_env
-from ssm_imitation.envs.detect import FAILURE_KINDS, ObjectState, TrialHistory, failure_kind, success, tilt
+from ssm_imitation.envs.detect import ObjectState, TrialHistory, failure_kind, success, tilt
+from ssm_imitation.keys import FAILURE_KINDS
 
 UPRIGHT = np.array([1.0, 0.0, 0.0, 0.0])
 # Grip-site orientations (columns: gripper x = finger closing axis, y, z = approach), world frame.

@@ -333,7 +333,7 @@ class TaskEnv(ManipulationEnv):
         return self._outcome()[0]
 
     def failure_kind(self) -> str | None:
-        """Why the trial failed if it ended now (detect.FAILURE_KINDS), None on success. Motion-only
+        """Why the trial failed if it ended now (keys.FAILURE_KINDS), None on success. Motion-only
         tasks have no success criterion: "saturation" if the torque limits bound for a sustained share
         of the trial (detect.SATURATION_SHARE), else None."""
         return self._outcome()[1]

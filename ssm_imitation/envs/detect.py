@@ -10,7 +10,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-FAILURE_KINDS = ("dropped", "tipped", "outside", "not_released", "timeout", "saturation")
 SATURATION_SHARE = 0.1  # share of control periods at a torque limit that makes saturation the failure kind
 DROP_AIRBORNE_TIME = 0.08  # free flight after a gripper touch that counts as a drop (s): a 3 cm fall
 MOVED_DISTANCE = 0.02  # displacement from the initial place that counts as "moved" (m)

@@ -12,8 +12,8 @@ from statistics import NormalDist
 
 import numpy as np
 
-# Failure kinds a task env reports (`env.failure_kind()`), in table order.
-FAILURE_KINDS = ("dropped", "tipped", "outside", "not_released", "timeout", "saturation")
+from ssm_imitation.keys import FAILURE_KINDS
+
 ARM = slice(0, 7)  # arm joints 1-7 of the 8 axes
 
 
