@@ -56,7 +56,7 @@ from ssm_imitation.keys import N_AXES
 FOLLOWER_SIDE, LEADER_SIDE = 0, 1
 
 # State rows, per side and axis.
-S_THETA, S_OMEGA, S_YDOB, S_YRFOB, S_TAUM, S_TAUDIS, S_TAUREAC, S_J, S_JCONST, S_TAUMEAS, N_STATE = range(11)
+S_THETA, S_OMEGA, S_YDOB, S_YRFOB, S_TAUM, S_TAUDIS, S_TAUREAC, S_J, S_JCONST, N_STATE = range(10)
 # Parameter vector entries.
 P_KP, P_KD, P_KF, P_GV, P_GD, P_GR, P_DT, P_RES, P_SCHED, P_W0, N_PARAM = range(11)
 # Index rows, per side: qpos address, dof address, mass-matrix diagonal address, actuator id,
@@ -156,7 +156,6 @@ def _observe(st, p, tau_step, noise, qpos, qm, bias, idx):
             j = st[S_JCONST, i]
         st[S_J, i] = j
         tm = _quantise(st[S_TAUM, i], tau_step[i]) + noise[i]
-        st[S_TAUMEAS, i] = tm
         yd = (st[S_YDOB, i] + gd * dt * (tm + gd * j * w)) / (1.0 + gd * dt)
         yr = (st[S_YRFOB, i] + gr * dt * (tm + gr * j * w - b)) / (1.0 + gr * dt)
         st[S_YDOB, i] = yd
@@ -238,7 +237,6 @@ def _reset_side(st, p, tau_step, qpos, qm, bias, limit, idx):
         st[S_J, i] = j
         st[S_JCONST, i] = j
         st[S_TAUM, i] = tm
-        st[S_TAUMEAS, i] = tmeas
         st[S_YDOB, i] = tmeas
         st[S_TAUDIS, i] = tmeas
         st[S_YRFOB, i] = tmeas - b

@@ -64,7 +64,6 @@ class PolicyReference:
         self._start = np.zeros(2 * N_AXES)
         self._target = np.zeros(2 * N_AXES)
         self._now = np.zeros(2 * N_AXES)
-        self._t_set = 0.0
         self._t_last: float | None = None
         self._span = 0.0
 
@@ -87,14 +86,13 @@ class PolicyReference:
             period = self.period if self.period is not None else (t - self._t_last if self._t_last is not None else 0.0)
             self._span = max(period, 0.0)
         self._target[:] = a
-        self._t_set = t
         self._t_last = t
 
     def _value(self, t: float) -> np.ndarray:
         if self.mode == "hold" or self._span <= 0.0:
             self._now[:] = self._target
         else:
-            s = min(max((t - self._t_set) / self._span, 0.0), 1.0)
+            s = min(max((t - self._t_last) / self._span, 0.0), 1.0)
             np.subtract(self._target, self._start, out=self._now)
             self._now *= s
             self._now += self._start

@@ -25,9 +25,9 @@ from robosuite.utils.placement_samplers import UniformRandomSampler
 
 from ssm_imitation import keys
 from ssm_imitation.envs import detect
+from ssm_imitation.robot.crane_x7 import TABLE_HEIGHT as TABLE_TOP_Z  # world height of the table top (m)
 
 TABLE_FULL_SIZE = (0.8, 0.8, 0.05)  # table (x, y, thickness) (m)
-TABLE_TOP_Z = 0.8  # world height of the table top (m)
 BASE_FROM_BACK_EDGE = 0.06  # robot base centre from the table's back edge (m)
 TRACK_PERIOD = 0.01  # contact bookkeeping period (s), the same at every control period
 RESTING_TOLERANCE = 0.02  # |centre height - upright resting height| of an object at rest (m)
@@ -326,7 +326,8 @@ class TaskEnv(ManipulationEnv):
             return False, ("saturation" if self.history.saturation_failed else None)
         state, limit = self.object_state(), self.task_cfg["tilt_limit"]
         below = bool(state.pos[2] < TABLE_TOP_Z - BELOW_TABLE)
-        return detect.success(state, limit), detect.failure_kind(state, self.history, limit, below)
+        why = detect.failure_kind(state, self.history, limit, below)  # None exactly on success
+        return why is None, why
 
     def success(self) -> bool:
         """Object in the target, upright, released (never for the motion-only tasks)."""

@@ -62,13 +62,14 @@ class CupPlacing(TaskEnv):
         super()._setup_references()
         square = self.sim.model.geom_name2id(self.target.naming_prefix + "square")
         self.target_half_side = float(self.sim.model.geom_size[square][0])  # (m)
+        self.target_pos = self.world(self.task_cfg["target_pos"])  # centre of the square on the table (m)
 
     def _in_target(self, pos):
-        centre = self.world(self.task_cfg["target_pos"]) - self.item_bottom  # upright resting centre
+        centre = self.target_pos - self.item_bottom  # upright resting centre
         return inside_box(pos, centre, [self.target_half_side, self.target_half_side, RESTING_TOLERANCE])
 
     def anchors(self):
-        return {"cup": self.world(self.task_cfg["object_pos"]), "target": self.world(self.task_cfg["target_pos"])}
+        return {"cup": self.world(self.task_cfg["object_pos"]), "target": self.target_pos.copy()}
 
 
 class CaseLoading(TaskEnv):
