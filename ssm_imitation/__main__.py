@@ -116,7 +116,7 @@ def run(cfg: DictConfig, run_dir: Path, choices: dict) -> dict:
         else:
             from ssm_imitation.evaluate.online import evaluate_online
 
-            online = evaluate_online(cfg, load_policy(run_dir), run_dir, demos=demos)
+            online = evaluate_online(cfg, policy, run_dir, demos=demos)
             metrics = update_metrics(run_dir, "online", {"key": online_key, **online})
     if "report" in stages:
         log.info("report: %s", write_report(run_dir, metrics))

@@ -227,28 +227,31 @@ def collect(cfg: DictConfig) -> Path:
 
     from ssm_imitation.data import EpisodeWriter, collection_meta, demo_folder, finalize, is_finalized, load_demos
     from ssm_imitation.data.atomic import atomic_write_json
-    from ssm_imitation.teleop.pictures import save_pictures
+    from ssm_imitation.teleop.pictures import SIGNALS_PNG, save_pictures
 
     folder = demo_folder(cfg.data.root, cfg.task, cfg.collect, cfg.bilateral, seed=int(cfg.seed))
     if not is_finalized(folder):
         session = None
-        writer = EpisodeWriter(folder, collection_meta(cfg.task, cfg.collect, cfg.bilateral, seed=int(cfg.seed), sim_dt=SIM_DT))
-        todo = [i for i in range(int(cfg.collect.n_demos)) if i not in set(writer.done_indices())]
-        bar = tqdm(todo, desc=f"collect {cfg.task.name}", unit="demo", disable=not todo)
-        attempts = 0
-        for done, i in enumerate(bar, 1):
-            session = session or Teleoperation(cfg)
-            td, info = session.demo(i)
-            writer.write(i, td, info)
-            attempts += info["attempts"]
-            bar.set_postfix(attempts=attempts, success=f"{done / attempts:.0%}")
+        meta = collection_meta(cfg.task, cfg.collect, cfg.bilateral, seed=int(cfg.seed), sim_dt=SIM_DT)
+        with EpisodeWriter(folder, meta) as writer:  # holds the folder's lock until the last episode
+            done = set(writer.done_indices())
+            todo = [i for i in range(int(cfg.collect.n_demos)) if i not in done]
+            bar = tqdm(todo, desc=f"collect {cfg.task.name}", unit="demo", disable=not todo)
+            attempts = 0
+            for n_done, i in enumerate(bar, 1):
+                session = session or Teleoperation(cfg)
+                td, info = session.demo(i)
+                writer.write(i, td, info)
+                attempts += info["attempts"]
+                bar.set_postfix(attempts=attempts, success=f"{n_done / attempts:.0%}")
         finalize(folder)
-    meta = load_demos(folder).meta
+    demos = load_demos(folder)
+    meta = demos.meta
     report = collection_report(meta)
     if not (folder / REPORT_JSON).is_file():
         atomic_write_json(folder / REPORT_JSON, report)
-    if cfg.collect.pictures and not (folder / "signals.png").is_file():
-        save_pictures(cfg, folder, meta)
+    if cfg.collect.pictures and not (folder / SIGNALS_PNG).is_file():
+        save_pictures(cfg, demos)
     log.info("%s: %d demos, %d attempts (success %.0f%%), %d corrections -> %s", report["task"], report["demos"],
              report["attempts"], 100 * report["success_rate"], report["corrections"], folder)
     if report["success_rate"] < REQUIRED_SUCCESS:

@@ -42,7 +42,9 @@ class LowPassFilter(TensorDictModuleBase):
         if prev is None:
             y = u
         else:
-            init = td.get(IS_INIT, torch.ones(*u.shape[:-1], 1, dtype=torch.bool))
+            init = td.get(IS_INIT, None)
+            if init is None:  # no InitTracker: every step starts afresh
+                init = torch.ones(*u.shape[:-1], 1, dtype=torch.bool)
             y = torch.where(init.expand_as(u), u, self.alpha * prev + (1.0 - self.alpha) * u)
         td.set(ACTION, y)
         td.set((NEXT, LPF_STATE), y.clone())

@@ -16,9 +16,9 @@ import numpy as np
 import torch
 from omegaconf import DictConfig
 
-from ssm_imitation.keys import EPISODE, N_AXES, TIME
 from ssm_imitation.evaluate.state_response import state_responses
-from ssm_imitation.train.sequences import predict_episodes
+from ssm_imitation.keys import ACTION, EPISODE, N_AXES, TIME
+from ssm_imitation.train.sequences import eval_pass, make_batch
 
 PREDICTION_PNG = "figures/offline_prediction.png"
 
@@ -40,7 +40,9 @@ def evaluate_offline(model, demos, cfg: DictConfig, run_dir: str | Path | None =
     episodes = demos.episodes("test")
     if not episodes:
         raise ValueError("the demonstration set has no test episodes")
-    batch, pred = predict_episodes(model, episodes, horizon)
+    batch = make_batch(episodes, horizon)
+    out = eval_pass(model, batch)
+    pred = out[ACTION]
     with torch.no_grad():
         norm_err = model.normalize_action(pred) - model.normalize_action(batch.target)
     err = pred - batch.target
@@ -64,7 +66,7 @@ def evaluate_offline(model, demos, cfg: DictConfig, run_dir: str | Path | None =
                         f"test demo {ids[0]}: leader predicted {horizon} step(s) ahead, RMSE {rows['rmse'][0]:.3f}",
                         Path(run_dir) / PREDICTION_PNG)
         result["figure"] = PREDICTION_PNG
-    states = state_responses(model, episodes, run_dir)
+    states = state_responses(model, episodes, run_dir, passed=(batch, out))
     if states is not None:
         result["state_response"] = states
     return result

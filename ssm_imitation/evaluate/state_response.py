@@ -14,36 +14,28 @@ import torch
 from tensordict import TensorDict
 
 from ssm_imitation.keys import MAMBA_SSM, NEXT, TIME
-from ssm_imitation.train.sequences import make_batch, run_sequence, state_keys
+from ssm_imitation.train.sequences import EpisodeBatch, eval_pass, make_batch, state_keys
 
 STATE_PNG = "figures/state_response.png"
 N_CHANNELS_PLOTTED = 4  # inner channels of block 0 drawn per state axis
 
 
-def state_trace(model, episodes: list[TensorDict]) -> tuple[torch.Tensor, list[int]]:
-    """h for every step of each episode: [B, T, n_blocks, d_inner, d_state] (padded), lengths T_i."""
-    batch = make_batch(episodes, horizon=1)
-    was_training = model.training
-    model.eval()
-    try:
-        with torch.no_grad():
-            out = run_sequence(model, batch.obs, batch.is_init)
-    finally:
-        model.train(was_training)
-    return out[NEXT, MAMBA_SSM], batch.lengths
-
-
-def state_responses(model, episodes: list[TensorDict], run_dir: str | Path | None = None) -> dict | None:
+def state_responses(model, episodes: list[TensorDict], run_dir: str | Path | None = None,
+                    passed: tuple[EpisodeBatch, TensorDict] | None = None) -> dict | None:
     """Spread of h over time and between trials, and A per state axis; None for non-Mamba models.
 
     Returns {"std_over_time", "std_between_trials", "mean_abs"} (dimensionless, like h; means over
     blocks, channels and state axes; between-trial spread over the steps all trials have), and
     "a_per_axis": {"mean", "min", "max"} of A over blocks and channels for each state axis (1/step).
-    With `run_dir`, also the figure STATE_PNG.
+    With `run_dir`, also the figure STATE_PNG. `passed`: (batch, eval_pass output) of these
+    episodes, when the caller has already run them.
     """
     if MAMBA_SSM not in state_keys(model):
         return None
-    h, lengths = state_trace(model, episodes)
+    if passed is None:
+        batch = make_batch(episodes, horizon=1)
+        passed = batch, eval_pass(model, batch)
+    h, lengths = passed[1][NEXT, MAMBA_SSM], passed[0].lengths  # h [B, T, n_blocks, d_inner, d_state], padded
     common = min(lengths)
     over_time = torch.stack([h[i, :n].std(dim=0).mean() for i, n in enumerate(lengths)]).mean()
     between = h[:, :common].std(dim=0).mean() if len(lengths) > 1 else torch.tensor(float("nan"))

@@ -130,15 +130,12 @@ class Encoder(TensorDictModuleBase):
             x, reset = x.reshape(nb, nt, -1), is_init.reshape(nb, nt)
             state = self._read_state(td, nb, first_step=True)
             y, nxt = self._sequence(x, reset, state)
-            out_lead = tuple(td.shape)
         else:
-            lead = tuple(td.shape)
-            nb = int(torch.Size(lead).numel())
+            nb = td.numel()
             state = self._read_state(td, nb, first_step=False)
             y, nxt = self._step(x.reshape(nb, -1), is_init.reshape(nb), state)
-            out_lead = lead
-        td.set(ACTION, self.denormalize_action(y).reshape(*out_lead, self.act_dim))
+        td.set(ACTION, self.denormalize_action(y).reshape(*td.shape, self.act_dim))
         for k, (shape, _) in self.state_spec().items():
-            td.set((NEXT, k), nxt[k].reshape(*out_lead, *shape))
+            td.set((NEXT, k), nxt[k].reshape(*td.shape, *shape))
         return td
 

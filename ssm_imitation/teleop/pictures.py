@@ -10,7 +10,6 @@
 from __future__ import annotations
 
 import logging
-import os
 from pathlib import Path
 
 import numpy as np
@@ -46,7 +45,7 @@ def plot_signals(demos, path: Path, n: int = 3) -> Path:
         ax.set_xlabel("time (s)")
     fig.suptitle(f"{demos.meta['task']['name']}: leader (solid) and follower (dashed)")
     fig.tight_layout()
-    fig.savefig(path, dpi=80)
+    fig.savefig(path, format="png", dpi=80)
     plt.close(fig)
     return path
 
@@ -94,29 +93,28 @@ def render_stills(cfg, meta: dict, path: Path, size: tuple[int, int] = (360, 480
         ax.axis("off")
     fig.suptitle(f"{meta['task']['name']}: demonstration 0")
     fig.tight_layout()
-    fig.savefig(path, dpi=80)
+    fig.savefig(path, format="png", dpi=80)
     plt.close(fig)
     return path
 
 
-def save_pictures(cfg, folder: Path, meta: dict) -> list[Path]:
-    """Both pictures of the set in `folder` (written via a temporary name, then renamed).
+def save_pictures(cfg, demos) -> list[Path]:
+    """Both pictures of the loaded set `demos` (ssm_imitation.data.Demos), written atomically.
 
     Without an OpenGL context (MUJOCO_GL must be set, e.g. to egl, before mujoco is first
     imported) the stills are skipped with a warning; the signal plot is always made."""
     import mujoco
 
-    from ssm_imitation.data import load_demos
+    from ssm_imitation.data.atomic import atomic_path
 
     out = []
-    for name, make in ((SIGNALS_PNG, lambda p: plot_signals(load_demos(folder), p)),
-                       (STILLS_PNG, lambda p: render_stills(cfg, meta, p))):
-        tmp = folder / f".{name}.{os.getpid()}.tmp.png"
+    for name, make in ((SIGNALS_PNG, lambda p: plot_signals(demos, p)),
+                       (STILLS_PNG, lambda p: render_stills(cfg, demos.meta, p))):
         try:
-            make(tmp)
+            with atomic_path(demos.folder / name) as tmp:
+                make(tmp)
         except mujoco.FatalError as e:
             log.warning("no %s: offscreen rendering failed (%s); set MUJOCO_GL=egl before importing mujoco", name, e)
             continue
-        os.replace(tmp, folder / name)
-        out.append(folder / name)
+        out.append(demos.folder / name)
     return out

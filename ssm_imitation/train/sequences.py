@@ -71,14 +71,18 @@ def final_state(model, out: TensorDict) -> dict:
     return {k: out[NEXT, k][:, -1].detach() for k in state_keys(model)}
 
 
-def predict_episodes(model, episodes: list[TensorDict], horizon: int) -> tuple[EpisodeBatch, torch.Tensor]:
-    """Whole-episode predictions [B, T, 16] (physical units) in eval mode, no gradient."""
-    batch = make_batch(episodes, horizon)
+def eval_pass(model, batch: EpisodeBatch) -> TensorDict:
+    """One whole-episode sequence pass in eval mode, no gradient (the model's mode is restored)."""
     was_training = model.training
     model.eval()
     try:
         with torch.no_grad():
-            pred = run_sequence(model, batch.obs, batch.is_init)[ACTION]
+            return run_sequence(model, batch.obs, batch.is_init)
     finally:
         model.train(was_training)
-    return batch, pred
+
+
+def predict_episodes(model, episodes: list[TensorDict], horizon: int) -> tuple[EpisodeBatch, torch.Tensor]:
+    """Whole-episode predictions [B, T, 16] (physical units) in eval mode, no gradient."""
+    batch = make_batch(episodes, horizon)
+    return batch, eval_pass(model, batch)[ACTION]
