@@ -38,7 +38,7 @@ def _default_choice(group: str) -> str | None:
 
 def check_config(cfg: DictConfig, choices: dict) -> None:
     """Reject stage lists and option combinations that cannot run (ConfigError)."""
-    from ssm_imitation.train import ConfigError
+    from ssm_imitation.config import ConfigError
 
     unknown = [s for s in cfg.stages if s not in STAGES]
     if unknown:
@@ -49,13 +49,15 @@ def check_config(cfg: DictConfig, choices: dict) -> None:
                           "drop the a_init override or use +model=mamba")
 
 
-def _demos(cfg: DictConfig, folder: Path | None):
-    """The demonstration set: the collect stage's, or the cached one for this config."""
-    from ssm_imitation.data import demo_folder, is_finalized, load_demos
-    from ssm_imitation.train import ConfigError
+def _load_demos(cfg: DictConfig, folder: Path, required: bool = True):
+    """The demonstration set in `folder`, checked against this config; None if it is not collected
+    and not `required`."""
+    from ssm_imitation.config import ConfigError
+    from ssm_imitation.data import is_finalized, load_demos
 
-    folder = folder or demo_folder(cfg.data.root, cfg.task, cfg.collect, cfg.bilateral, seed=int(cfg.seed))
     if not is_finalized(folder):
+        if not required:
+            return None
         raise ConfigError(f"no demonstrations at {folder}; add the collect stage (stages=[collect,...])")
     expect = {"task": {"name": cfg.task.name, "control_period": float(cfg.task.control_period)},
               "collect": {"n_demos": int(cfg.collect.n_demos), "n_train": int(cfg.collect.n_train)}}
@@ -68,31 +70,33 @@ def _key(*parts) -> str:
 
 def run(cfg: DictConfig, run_dir: Path, choices: dict) -> dict:
     """Run the configured stages into `run_dir`; returns metrics.json's content."""
+    from ssm_imitation.config import ConfigError, resolved
+    from ssm_imitation.data import demo_folder
     from ssm_imitation.data.atomic import atomic_write_text
     from ssm_imitation.report import read_metrics, update_metrics, write_report
-    from ssm_imitation.train import ConfigError, load_policy, train, train_key
+    from ssm_imitation.train import load_policy, train, train_key
     from ssm_imitation.train.checkpoint import read_checkpoint
-    from ssm_imitation.train.trainer import resolved
 
     check_config(cfg, choices)
+    seed = int(cfg.seed)
     run_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_text(run_dir / "config.yaml", OmegaConf.to_yaml(resolved(cfg)))
     key = train_key(cfg)
     update_metrics(run_dir, "run", {
         "model": choices.get("model"), "task": cfg.task.name, "window": cfg.window.name,
-        "a_init": cfg.a_init.name if "a_init" in cfg.model else None, "seed": int(cfg.seed), "train_key": key})
+        "a_init": cfg.a_init.name if "a_init" in cfg.model else None, "seed": seed, "train_key": key})
     stages = set(cfg.stages)
     metrics = read_metrics(run_dir)
-    demos_folder, demos, policy = None, None, None
+    folder = demo_folder(cfg.data.root, cfg.task, cfg.collect, cfg.bilateral, seed=seed)  # the one place
+    demos, policy = None, None
 
     if "collect" in stages:
-        from ssm_imitation.collect import collect
+        from ssm_imitation.teleop.collection import collect
 
-        demos_folder = collect(cfg)
-        log.info("demos: %s", demos_folder)
+        log.info("demos: %s", collect(cfg.task, cfg.collect, cfg.bilateral, folder, seed=seed))
     if "train" in stages:
-        demos = _demos(cfg, demos_folder)
-        result = train(cfg, demos, run_dir)
+        demos = _load_demos(cfg, folder)
+        result = train(cfg.train, cfg.model, cfg.window, demos, run_dir, seed=seed, key=key, record=resolved(cfg))
         policy = result.model
         metrics = update_metrics(run_dir, "train", {"key": key, **result.summary()})
     if {"evaluate_offline", "evaluate_online"} & stages and policy is None:
@@ -105,8 +109,8 @@ def run(cfg: DictConfig, run_dir: Path, choices: dict) -> dict:
         else:
             from ssm_imitation.evaluate.offline import evaluate_offline
 
-            demos = demos or _demos(cfg, demos_folder)
-            offline = evaluate_offline(policy, demos, cfg, run_dir)
+            demos = demos or _load_demos(cfg, folder)
+            offline = evaluate_offline(policy, demos, run_dir, horizon=int(cfg.train.horizon))
             metrics = update_metrics(run_dir, "offline", {"key": key, **offline})
             log.info("offline RMSE %.4f (mean over %d test demos)", offline["rmse"]["mean"], offline["n_trials"])
     if "evaluate_online" in stages:
@@ -114,9 +118,15 @@ def run(cfg: DictConfig, run_dir: Path, choices: dict) -> dict:
         if metrics.get("online", {}).get("key") == online_key:
             log.info("evaluate_online: cached in %s", run_dir)
         else:
-            from ssm_imitation.evaluate.online import evaluate_online
+            from ssm_imitation.evaluate.online import evaluate_online, model_label
+            from ssm_imitation.policy import execution_period
 
-            online = evaluate_online(cfg, policy, run_dir, demos=demos)
+            speed = float(cfg.task.control_period) / execution_period(cfg.task.control_period,
+                                                                      cfg.evaluate.control_period)
+            label = model_label(type(policy).__name__, cfg.window.name, speed, cfg.evaluate.lpf_tau)
+            demos = demos or _load_demos(cfg, folder, required=False)
+            online = evaluate_online(cfg.evaluate, cfg.task, cfg.bilateral, policy, demos, run_dir, seed=seed,
+                                     obs_signals=list(cfg.collect.obs_signals), label=label)
             metrics = update_metrics(run_dir, "online", {"key": online_key, **online})
     if "report" in stages:
         log.info("report: %s", write_report(run_dir, metrics))
@@ -125,8 +135,9 @@ def run(cfg: DictConfig, run_dir: Path, choices: dict) -> dict:
 
 def _user_errors() -> tuple[type[BaseException], ...]:
     """Errors that are the user's to fix: shown as one line, no traceback."""
+    from ssm_imitation.config import ConfigError
     from ssm_imitation.data import DatasetError
-    from ssm_imitation.train import CheckpointError, ConfigError
+    from ssm_imitation.train import CheckpointError
 
     return ConfigError, CheckpointError, DatasetError
 

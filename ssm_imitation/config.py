@@ -1,4 +1,9 @@
-"""Hydra config: resolvers, the config folder, and `compose` for scripts and tests."""
+"""The config layer: the Hydra config folder, its resolvers, and the rules every stage shares.
+
+Nothing here imports a simulator or torch. Domain modules take their config subtree as an
+argument; `default_config(group, option)` is the one place that reads a packaged default (for
+constructors that robosuite calls without one, e.g. `robosuite.make("CupPlacing", ...)`).
+"""
 
 from __future__ import annotations
 
@@ -10,6 +15,10 @@ CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 PACKAGE_CONF_DIR = Path(__file__).resolve().parent / "conf"  # installed copy, when packaged
 
 
+class ConfigError(ValueError):
+    """A config that cannot run; the message names the problem and the way out."""
+
+
 def conf_dir() -> Path:
     """The Hydra config folder (the repo's `conf/`, or the copy installed with the package)."""
     for d in (CONF_DIR, PACKAGE_CONF_DIR):
@@ -18,15 +27,19 @@ def conf_dir() -> Path:
     raise FileNotFoundError(f"no Hydra config folder found at {CONF_DIR} or {PACKAGE_CONF_DIR}")
 
 
-def _steps(duration_s, period_s) -> int:
-    """Number of model steps of `period_s` seconds in `duration_s` seconds (rounded)."""
-    return int(round(float(duration_s) / float(period_s)))
+def episode_steps(duration_s, period_s) -> int:
+    """Control periods of `period_s` seconds in an episode of `duration_s` seconds (rounded): the one
+    rule for an episode's length (the task env's horizon, the collector's and evaluation's limit)."""
+    duration_s, period_s = float(duration_s), float(period_s)
+    if not period_s > 0:
+        raise ConfigError(f"a control period must be > 0 s, got {period_s}")
+    return int(round(duration_s / period_s))
 
 
 def register_resolvers() -> None:
     """Register the `ssm.*` OmegaConf resolvers (idempotent)."""
     if not OmegaConf.has_resolver("ssm.steps"):
-        OmegaConf.register_new_resolver("ssm.steps", _steps)
+        OmegaConf.register_new_resolver("ssm.steps", episode_steps)
 
 
 def compose(overrides: list[str] | None = None, config_name: str = "config") -> DictConfig:
@@ -37,6 +50,18 @@ def compose(overrides: list[str] | None = None, config_name: str = "config") -> 
     register_resolvers()
     with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
         return hydra_compose(config_name=config_name, overrides=list(overrides or []), return_hydra_config=False)
+
+
+def default_config(group: str, option: str | None = None) -> dict:
+    """The packaged default of one config group (`group`/`option`, e.g. "task", "cup_placing"),
+    resolved, as a plain dict."""
+    overrides = [] if option is None else [f"{group}={option}"]
+    return OmegaConf.to_container(compose(overrides)[group], resolve=True)
+
+
+def resolved(cfg: DictConfig) -> dict:
+    """The config as plain data, every interpolation resolved (no `hydra` node)."""
+    return OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
 
 
 register_resolvers()

@@ -25,7 +25,7 @@ Protocol (all little-endian, one datagram each way per control period):
   state is untouched and the server keeps answering.
 - One control PC at a time: the state is the server's, whoever sends.
 
-With --lpf-tau the action passes the first-order low-pass filter of `evaluate.lpf` (time constant
+With --lpf-tau the action passes the first-order low-pass filter of `ssm_imitation.policy.lpf` (time constant
 S s, discretised at --period s; default the run's `evaluate.control_period` or task period).
 `PolicyClient(host, port).step(obs, episode_start)` is the matching client.
 """
@@ -46,6 +46,7 @@ from tensordict import TensorDict
 
 from ssm_imitation import load_policy
 from ssm_imitation.keys import ACTION, IS_INIT, NEXT, OBSERVATION
+from ssm_imitation.policy import execution_period, make_policy
 
 log = logging.getLogger(__name__)
 
@@ -59,8 +60,8 @@ POLL_S = 0.1  # socket timeout of the serve loop (s): how often it checks stop c
 class PolicyServer:
     """A step-mode policy behind a UDP socket (bound at construction; `port` 0 = any free port).
 
-    `actor` is a TensorDict module reading OBSERVATION [16], IS_INIT [1] and its state keys and
-    writing ACTION [16] and (NEXT, state): an encoder, possibly followed by a `LowPassFilter`.
+    `actor` is the executed policy (`ssm_imitation.policy.make_policy`): it reads OBSERVATION [16],
+    IS_INIT [1] and its state keys and writes ACTION [16] and (NEXT, state).
     """
 
     def __init__(self, actor, host: str = "127.0.0.1", port: int = 0):
@@ -168,26 +169,26 @@ class PolicyClient:
 
 
 def run_period(run: str | Path) -> float | None:
-    """The execution period (s) recorded in a run's config: evaluate.control_period, else the task's."""
+    """The execution period (s) recorded in a run's config (`policy.execution_period` of its task
+    period and evaluate.control_period); None if the run records no task period."""
     from ssm_imitation.train.checkpoint import read_checkpoint
 
     _, config, _ = read_checkpoint(run)
-    period = (config.get("evaluate") or {}).get("control_period") or (config.get("task") or {}).get("control_period")
-    return None if period is None else float(period)
+    task_period = (config.get("task") or {}).get("control_period")
+    if task_period is None:
+        return None
+    return execution_period(task_period, (config.get("evaluate") or {}).get("control_period"))
 
 
 def make_server(run: str | Path, host: str = "127.0.0.1", port: int = 0, lpf_tau: float | None = None,
                 period_s: float | None = None) -> PolicyServer:
     """A server for the policy of a run folder or checkpoint, low-pass filtered if `lpf_tau` (s)."""
-    from ssm_imitation.evaluate.online import make_actor
-
-    policy = load_policy(run)
+    encoder = load_policy(run)
     if lpf_tau is not None:
         period_s = run_period(run) if period_s is None else period_s
         if period_s is None:
             raise ValueError(f"--lpf-tau needs --period: {run} records no control period")
-    actor = make_actor(policy, lpf_tau, period_s)
-    return PolicyServer(actor, host, port)
+    return PolicyServer(make_policy(encoder, lpf_tau, period_s), host, port)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -14,8 +14,7 @@ from omegaconf import OmegaConf
 from synthetic_demos import write_synthetic_demos
 
 from ssm_imitation.__main__ import check_config, run
-from ssm_imitation.config import compose
-from ssm_imitation.train import ConfigError
+from ssm_imitation.config import ConfigError, compose
 
 LENGTHS = [30, 34, 38, 30, 42, 36, 31, 40]  # model steps per synthetic demo
 TINY = ["collect.n_demos=8", "collect.n_train=6", "train.epochs=3", "stages=[train,evaluate_offline,report]"]

@@ -15,10 +15,18 @@ from ssm_imitation.control.bilateral import (
     BilateralLaw,
     BilateralParams,
 )
+from ssm_imitation.config import default_config
 from ssm_imitation.control.reference import LeaderReference, PolicyReference
 from ssm_imitation.robot.leader import AXIS_ACTUATORS, AXIS_JOINTS, FINGER_B, LeaderArm
 
 DT = 0.002
+BILATERAL_DEFAULTS = default_config("bilateral")
+
+
+def params(**overrides) -> BilateralParams:
+    """The law's parameters: the packaged `bilateral` config with `overrides`."""
+    return BilateralParams.from_config({**BILATERAL_DEFAULTS, **overrides})
+
 WORK_POSE = np.array([0.0, -0.3, 0.0, -2.0, 0.0, -0.84, 0.0, 0.5])
 COUNT = 2 * np.pi / 4096  # one encoder count (rad)
 
@@ -85,7 +93,7 @@ def test_free_space_transparency_ideal_sensors():
     the position terms cancel and J (a_l + a_f) = -Kf (tau_l + tau_f): in free space the sum is the
     inertial torque of the common-mode motion (the operator feels 2J/Kf), never a lasting offset.
     For this slow motion (a <= 0.74 rad/s^2) it stays below half the operator's torque."""
-    rec, law = _free_space_run(BilateralParams(encoder_counts=0, torque_quantisation=False))
+    rec, law = _free_space_run(params(encoder_counts=0, torque_quantisation=False))
     # Position sync: Kp = 400 s^-2 (20 rad/s) against observer lag only: 5 mrad (3.3 counts,
     # 2.5 mm at the 0.5 m reach). 12 mrad on the wrist tilt (axis 6) and the finger (axis 8),
     # whose inertia is mostly armature (0.0125 kg*m^2): the wrist takes the arm's acceleration
@@ -107,9 +115,9 @@ def test_free_space_transparency_ideal_sensors():
 
 def test_free_space_tracking_with_servo_sensors():
     """Default sensing (4096-count encoders, servo current steps): sync within a few counts; the
-    RFOB sum carries quantisation noise (~0.2 N*m rms at 80 rad/s, simulation_notes.md), so it is
+    RFOB sum carries quantisation noise (~0.2 N*m rms at 80 rad/s, as measured on the prototype), so it is
     bounded on its 100 ms means (the recorded rate)."""
-    rec, law = _free_space_run(BilateralParams())
+    rec, law = _free_space_run(params())
     assert np.all(np.abs(rec["err"]).max(axis=0) <= 8 * COUNT + 1e-12)
     sum_100ms = rec["sum"][: len(rec["sum"]) // 50 * 50].reshape(-1, 50, 8).mean(axis=1)
     assert np.all(_rms(sum_100ms)[DRIVEN] < 0.5 * _rms(rec["op"])[DRIVEN])
@@ -137,7 +145,7 @@ def _reference_law(st_f, st_l, p: BilateralParams, theta_f, theta_l, bias_f, bia
 
 def test_kernel_matches_the_equations():
     """The numba kernel against a plain transcription of the law, from a moving, non-rest state."""
-    p = BilateralParams(encoder_counts=0, torque_quantisation=False, kp=300.0, kd=30.0, kf=0.7, cutoff_velocity=70.0, cutoff_dob=90.0, cutoff_rfob=60.0)
+    p = params(encoder_counts=0, torque_quantisation=False, kp=300.0, kd=30.0, kf=0.7, cutoff_velocity=70.0, cutoff_dob=90.0, cutoff_rfob=60.0)
     follower, leader = LeaderArm(), LeaderArm()
     rng = np.random.default_rng(1)
     follower.reset(WORK_POSE)
@@ -179,7 +187,7 @@ def test_servo_torque_speed_limit():
     """Motoring torque falls along the motor's line to 0 at the no-load speed; braking keeps stall."""
     arm = LeaderArm()
     arm.reset(WORK_POSE)
-    law = BilateralLaw(BilateralParams(encoder_counts=0, torque_quantisation=False), _binding(arm), None, DT)
+    law = BilateralLaw(params(encoder_counts=0, torque_quantisation=False), _binding(arm), None, DT)
     law.reset()
     w0, stall = law.params.no_load_speed, law.follower.torque_limit[0]
     far = np.zeros(16)
@@ -195,7 +203,7 @@ def test_servo_torque_speed_limit():
 
 def test_rest_holds_gravity():
     """At reset the DOB holds gravity: an unpushed pair stays put and reads no external torque."""
-    p = BilateralParams(encoder_counts=0, torque_quantisation=False)
+    p = params(encoder_counts=0, torque_quantisation=False)
     follower, leader = LeaderArm(), LeaderArm()
     follower.reset(WORK_POSE), leader.reset(WORK_POSE)
     law = BilateralLaw(p, _binding(follower), _binding(leader), DT)
@@ -228,13 +236,13 @@ def _pushed_run(params, steps=300):
 
 
 def test_nominal_inertia_options_and_torque_noise():
-    _, J, _ = _pushed_run(BilateralParams(nominal_inertia="constant"))
+    _, J, _ = _pushed_run(params(nominal_inertia="constant"))
     assert np.all(J == J[0])  # frozen at the reset pose
-    _, J, _ = _pushed_run(BilateralParams())
+    _, J, _ = _pushed_run(params())
     assert np.ptp(J[:, 1]) > 1e-3  # scheduled: the shoulder's inertia follows the pose
-    a = _pushed_run(BilateralParams(torque_noise_std=0.05, seed=3))[2]
-    b = _pushed_run(BilateralParams(torque_noise_std=0.05, seed=3))[2]
-    c = _pushed_run(BilateralParams(torque_noise_std=0.0, seed=3))[2]
+    a = _pushed_run(params(torque_noise_std=0.05, seed=3))[2]
+    b = _pushed_run(params(torque_noise_std=0.05, seed=3))[2]
+    c = _pushed_run(params(torque_noise_std=0.0, seed=3))[2]
     np.testing.assert_array_equal(a, b)  # seeded
     assert np.abs(a - c).max() > 1e-3  # and it reaches the recorded torque
 
@@ -422,9 +430,11 @@ def test_bad_input_is_rejected(env):
     with pytest.raises(KeyError, match="unknown bilateral config keys"):
         BilateralParams.from_config({"kp": 1.0, "kpp": 2.0})
     with pytest.raises(ValueError, match="kd"):
-        BilateralParams.from_config({"kd": -1.0})
+        params(kd=-1.0)
+    with pytest.raises(KeyError, match="lacks"):
+        BilateralParams.from_config({"kd": 1.0})
     with pytest.raises(ValueError, match="nominal_inertia"):
-        BilateralParams(nominal_inertia="diag")
+        params(nominal_inertia="diag")
     with pytest.raises(ValueError, match="mode"):
         PolicyReference("cubic")
     ref = PolicyReference()

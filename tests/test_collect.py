@@ -77,7 +77,7 @@ def _operator_cfg():
 
 
 def _operator(task: str, seed: int = 0, anchors=None):
-    from ssm_imitation.collect import SITE
+    from ssm_imitation.teleop.session import SITE
     from ssm_imitation.robot.leader import AXIS_JOINTS, LeaderArm
     from ssm_imitation.robot.crane_x7 import INIT_ARM_QPOS, INIT_FINGER
     from ssm_imitation.teleop.operator import Operator, OperatorSettings
@@ -150,9 +150,10 @@ def test_operator_backs_off_and_realigns_when_the_box_meets_the_case():
 # ---- the collector ------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def session(tmp_path_factory):
-    from ssm_imitation.collect import Teleoperation
+    from ssm_imitation.teleop.session import Teleoperation
 
-    return Teleoperation(tiny_cfg(tmp_path_factory.mktemp("demos")))
+    cfg = tiny_cfg(tmp_path_factory.mktemp("demos"))
+    return Teleoperation(cfg.task, cfg.collect, cfg.bilateral, seed=int(cfg.seed))
 
 
 @pytest.fixture(scope="module")
@@ -185,8 +186,8 @@ def _episodes_equal(a, b) -> bool:
 def test_resume_after_a_killed_run_gives_the_uninterrupted_set(tmp_path, session):
     """Kill a collection after its first finished episode, finish it in-process: same demos as
     collecting each index from scratch with its seed."""
-    from ssm_imitation.collect import collect
     from ssm_imitation.data import demo_folder, load_demos
+    from ssm_imitation.teleop.collection import collect
 
     cfg = tiny_cfg(tmp_path)
     folder = demo_folder(cfg.data.root, cfg.task, cfg.collect, cfg.bilateral, seed=int(cfg.seed))
@@ -203,14 +204,14 @@ def test_resume_after_a_killed_run_gives_the_uninterrupted_set(tmp_path, session
         proc.wait()
     n_done = len([p for p in (folder / "episodes").iterdir() if not p.name.startswith(".")])
     assert 1 <= n_done < 3 and not (folder / "meta.json").exists()
-    demos = load_demos(collect(cfg))
+    demos = load_demos(collect(cfg.task, cfg.collect, cfg.bilateral, folder, seed=int(cfg.seed)))
     assert (folder / "collect_report.json").is_file()
     for i, ep in enumerate(demos.episodes("all")):
         info = demos.meta["episodes"][i]
         fresh = session.run(info["seed"]).td
         fresh.set("episode", torch.full_like(fresh.get("episode"), i))
         assert _episodes_equal(ep.to_tensordict(), fresh), f"episode {i} differs after resume"
-    assert collect(cfg) == folder  # cached: returned as it is
+    assert collect(cfg.task, cfg.collect, cfg.bilateral, folder, seed=int(cfg.seed)) == folder  # cached: as it is
 
 
 @pytest.mark.slow
@@ -219,9 +220,12 @@ def test_scripted_operator_succeeds_on_95_percent_of_attempts(task, tmp_path):
     """A full default collection (24 demos): success over all attempts >= 95%, pictures made."""
     import json
 
-    from ssm_imitation.collect import REPORT_JSON, collect
+    from ssm_imitation.data import demo_folder
+    from ssm_imitation.teleop.collection import REPORT_JSON, collect
 
-    folder = collect(compose([f"task={task}", f"data.root={tmp_path}"]))
+    cfg = compose([f"task={task}", f"data.root={tmp_path}"])
+    folder = demo_folder(cfg.data.root, cfg.task, cfg.collect, cfg.bilateral, seed=int(cfg.seed))
+    folder = collect(cfg.task, cfg.collect, cfg.bilateral, folder, seed=int(cfg.seed))
     report = json.loads((folder / REPORT_JSON).read_text())
     print(report)
     assert report["demos"] == 24 and report["success_rate"] >= 0.95, report

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import replace
-from functools import partial
 
 import numpy as np
 import pytest
@@ -17,7 +16,7 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.envs import SerialEnv
 
 from ssm_imitation.config import compose
-from ssm_imitation.evaluate.lpf import LowPassFilter
+from ssm_imitation.envs.factory import make_eval_env, make_policy_env, with_transforms
 from ssm_imitation.evaluate.metrics import (
     FAILURE_KINDS,
     UpDownAxis,
@@ -29,16 +28,7 @@ from ssm_imitation.evaluate.metrics import (
     trajectory_error,
     wilson_interval,
 )
-from ssm_imitation.evaluate.online import (
-    evaluate_online,
-    execution_period,
-    make_actor,
-    make_eval_env,
-    make_policy_env,
-    run_trials,
-    trial_seeds,
-    with_policy_transforms,
-)
+from ssm_imitation.evaluate.online import evaluate_online, run_trials, trial_seeds
 from ssm_imitation.evaluate.online_report import (
     details_table,
     success_table,
@@ -47,6 +37,7 @@ from ssm_imitation.evaluate.online_report import (
     write_video,
 )
 from ssm_imitation.keys import ACTION, FOLLOWER, IS_INIT, LEADER, LPF_STATE, NEXT, POS, TORQUE
+from ssm_imitation.policy import LowPassFilter, execution_period, make_policy, policy_primers
 
 # ---------------------------------------------------------------- metrics
 
@@ -233,12 +224,12 @@ def test_records_round_trip_and_details_table(tmp_path):
 # ---------------------------------------------------------------- rollouts in the task env
 
 
-
 class Constant(TensorDictModuleBase):
     """Outputs the same leader reference every period."""
 
     in_keys = [IS_INIT]
     out_keys = [ACTION]
+    act_dim = 16
 
     def __init__(self, action: torch.Tensor):
         super().__init__()
@@ -254,6 +245,7 @@ class ReplayLeader(TensorDictModuleBase):
 
     in_keys = [IS_INIT]
     out_keys = [ACTION]
+    act_dim = 16
 
     def __init__(self, demo):
         super().__init__()
@@ -272,9 +264,28 @@ def _cfg(*over: str) -> DictConfig:
     return compose(["+model=mamba", "task=cup_placing", "evaluate.trials=1", *over])
 
 
+def _seeds(cfg) -> list[int]:
+    return trial_seeds(cfg.seed, cfg.task.name, cfg.evaluate.trials)
+
+
+def _policy_env(cfg, period):
+    return make_policy_env(cfg.task, cfg.bilateral, period, cfg.collect.obs_signals)
+
+
+def _eval_env(cfg, policy, period, batch=1):
+    return make_eval_env(cfg.task, cfg.bilateral, period, cfg.collect.obs_signals, primers=policy_primers(policy),
+                         batch=batch)
+
+
+def _session(cfg):
+    from ssm_imitation.teleop.session import Teleoperation
+
+    return Teleoperation(cfg.task, cfg.collect, cfg.bilateral, seed=int(cfg.seed))
+
+
 def _home_action(cfg) -> torch.Tensor:
     """The follower's angles right after a reset, as a leader command with zero torque."""
-    env = make_policy_env(cfg, 0.1)
+    env = _policy_env(cfg, 0.1)
     try:
         q0 = env.reset()[FOLLOWER, POS]
     finally:
@@ -289,10 +300,10 @@ def home() -> torch.Tensor:
 
 def test_constant_policy_holds_still_and_times_out(home):
     cfg = _cfg("task.max_duration=2.0")
-    actor = make_actor(Constant(home), None, 0.1)
-    env = make_eval_env(cfg, actor, 0.1)
+    policy = make_policy(Constant(home))
+    env, subs = _eval_env(cfg, policy, 0.1)
     try:
-        (trial,) = run_trials(env, actor, trial_seeds(cfg), max_steps=100)
+        (trial,) = run_trials(env, subs, policy, _seeds(cfg))
     finally:
         env.close()
     assert len(trial.reference) == 20  # the env truncates at task.max_duration
@@ -304,10 +315,10 @@ def test_constant_policy_holds_still_and_times_out(home):
 
 def test_trial_placements_are_within_5_mm_and_differ(home):
     cfg = _cfg("task.max_duration=0.2", "evaluate.trials=4", "evaluate.batch=4")
-    actor = make_actor(Constant(home), None, 0.1)
-    env = make_eval_env(cfg, actor, 0.1, batch=4)
+    policy = make_policy(Constant(home))
+    env, subs = _eval_env(cfg, policy, 0.1, batch=4)
     try:
-        trials = run_trials(env, actor, trial_seeds(cfg), max_steps=2)
+        trials = run_trials(env, subs, policy, _seeds(cfg))
     finally:
         env.close()
     mm = [t.placement_mm for t in trials]
@@ -320,6 +331,7 @@ class Step(TensorDictModuleBase):
 
     in_keys = [IS_INIT]
     out_keys = [ACTION]
+    act_dim = 16
 
     def __init__(self, before: torch.Tensor, after: torch.Tensor):
         super().__init__()
@@ -338,16 +350,17 @@ def test_quarter_period_runs_the_model_four_times_as_often(home):
     delta[0] = 0.05  # rad on joint 1
     for period in (0.1, 0.025):
         cfg = _cfg("task.max_duration=1.0", f"evaluate.control_period={period}")
-        actor = make_actor(Step(home, home + delta), 0.3, execution_period(cfg))
-        env = make_eval_env(cfg, actor, execution_period(cfg))
+        period = execution_period(cfg.task.control_period, cfg.evaluate.control_period)
+        policy = make_policy(Step(home, home + delta), 0.3, period)
+        env, subs = _eval_env(cfg, policy, period)
         try:
-            (trial,) = run_trials(env, actor, trial_seeds(cfg), max_steps=1000)
-            sim_time[period] = env.base_env.task_env.cur_time
+            (trial,) = run_trials(env, subs, policy, _seeds(cfg))
+            sim_time[period] = subs[0].cur_time
         finally:
             env.close()
-        calls[period] = actor.calls
-        assert len(trial.reference) == actor.calls
-        t = np.arange(actor.calls) * period
+        calls[period] = policy.calls
+        assert len(trial.reference) == policy.calls
+        t = np.arange(policy.calls) * period
         np.testing.assert_allclose(trial.reference[:, 0] - home[0].item(), 0.05 * (1 - np.exp(-t / 0.3)), atol=1e-6)
     assert calls == {0.1: 10, 0.025: 40}
     assert sim_time[0.1] == pytest.approx(1.0) and sim_time[0.025] == pytest.approx(1.0)
@@ -374,16 +387,18 @@ def test_batched_trials_keep_their_states_apart(home):
     model = _small_mamba(home)
     alone = []
     for cfg, seed in zip(cfgs, seeds):
-        actor = make_actor(model, None, 0.1)
-        env = with_policy_transforms(make_policy_env(cfg, 0.1), actor)
+        policy = make_policy(model)
+        base = _policy_env(cfg, 0.1)
+        env = with_transforms(base, policy_primers(policy))
         try:
-            alone += run_trials(env, actor, [seed], max_steps=100)
+            alone += run_trials(env, [base.task_env], policy, [seed])
         finally:
             env.close()
-    actor = make_actor(model, None, 0.1)
-    env = with_policy_transforms(SerialEnv(2, [partial(make_policy_env, c, 0.1) for c in cfgs]), actor)
+    policy = make_policy(model)
+    bases = [_policy_env(c, 0.1) for c in cfgs]
+    env = with_transforms(SerialEnv(2, [lambda b=b: b for b in bases]), policy_primers(policy))
     try:
-        together = run_trials(env, actor, seeds, max_steps=100)
+        together = run_trials(env, [b.task_env for b in bases], policy, seeds)
     finally:
         env.close()
     # the two trials really differ, so mixed states would show
@@ -398,14 +413,12 @@ def test_replaying_a_demonstration_succeeds_on_its_seed():
     """Teleoperate one cup-placing demonstration, then let a policy command its recorded leader
     stream in closed loop on the same seed: the trial must succeed (and it ends at the success,
     before the demonstration's settling tail)."""
-    from ssm_imitation.collect import Teleoperation
-
     cfg = _cfg()
-    demo, info = Teleoperation(cfg).demo(0)
-    actor = make_actor(ReplayLeader(demo), None, 0.1)
-    env = make_eval_env(cfg, actor, 0.1)
+    demo, info = _session(cfg).demo(0)
+    policy = make_policy(ReplayLeader(demo))
+    env, subs = _eval_env(cfg, policy, 0.1)
     try:
-        (trial,) = run_trials(env, actor, [info["seed"]], max_steps=int(cfg.task.max_steps))
+        (trial,) = run_trials(env, subs, policy, [info["seed"]])
     finally:
         env.close()
     assert trial.success, f"replaying demo (seed {info['seed']}) failed: {trial.failure_kind}"
@@ -413,6 +426,11 @@ def test_replaying_a_demonstration_succeeds_on_its_seed():
     # the follower retraces the demonstration (hold reference: within a few centiradians)
     err = np.abs(trial.follower - demo[(FOLLOWER, POS)][1 : len(trial.follower) + 1].numpy()).max(0)
     assert err[:7].max() < 0.05, f"the arm left the demonstrated path by {err[:7].max():.3f} rad"
+
+
+def _stage(cfg, policy, run_dir, demos):
+    return evaluate_online(cfg.evaluate, cfg.task, cfg.bilateral, policy, demos, run_dir, seed=int(cfg.seed),
+                           obs_signals=cfg.collect.obs_signals, label="Constant (w=20, LPF 0.3 s)")
 
 
 def test_stage_writes_table_records_and_figure(tmp_path, home):
@@ -424,10 +442,10 @@ def test_stage_writes_table_records_and_figure(tmp_path, home):
     cfg = _cfg("task=up_down_twice", "task.max_duration=1.0", "evaluate.trials=3", "evaluate.batch=2",
                "evaluate.lpf_tau=0.3", f"data.root={tmp_path / 'demos'}", "collect.n_demos=3", "collect.n_train=2")
     demos = write_synthetic_demos(cfg, [30, 30, 30])
-    summary = evaluate_online(cfg, Constant(home), tmp_path / "run")  # finds the demos under data.root
+    summary = _stage(cfg, Constant(home), tmp_path / "run", demos)
     out = tmp_path / "run" / "online"
     records = json.loads((out / "trials.json").read_text())
-    assert [r["seed"] for r in records] == trial_seeds(cfg) and [r["steps"] for r in records] == [10] * 3
+    assert [r["seed"] for r in records] == _seeds(cfg) and [r["steps"] for r in records] == [10] * 3
     assert summary["successes"] is None and summary["label"] == "Constant (w=20, LPF 0.3 s)"
     assert all(r["cycles"] == 0 and r["stops_after_two"] is False for r in records)  # it never moved
     assert summary["trajectory_rms"] > 0.05 and summary["demo_hf_share_reference"] < 0.01
@@ -435,20 +453,19 @@ def test_stage_writes_table_records_and_figure(tmp_path, home):
     assert (out / "reference_vs_follower.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert json.loads((out / "summary.json").read_text())["trials"] == 3
 
-    clash = [{**e, "seed": trial_seeds(cfg)[1]} for e in demos.meta["episodes"]]
+    clash = [{**e, "seed": _seeds(cfg)[1]} for e in demos.meta["episodes"]]
     with pytest.raises(ValueError, match="are demonstration seeds"):
-        evaluate_online(cfg, Constant(home), tmp_path / "run2", demos=replace(demos, meta={**demos.meta, "episodes": clash}))
+        _stage(cfg, Constant(home), tmp_path / "run2", replace(demos, meta={**demos.meta, "episodes": clash}))
 
 
 def test_up_down_detector_on_teleoperated_demonstrations():
     """On real demonstrations: up_down_twice counts two cycles and stops, up_down_repetitive keeps
     going; and the demonstrated motion has almost no power above the 2 Hz cut-off."""
-    from ssm_imitation.collect import Teleoperation
     from ssm_imitation.evaluate.metrics import ARM
 
     got = {}
     for task in ("up_down_twice", "up_down_repetitive"):
-        demo, _ = Teleoperation(_cfg(f"task={task}")).demo(0)
+        demo, _ = _session(_cfg(f"task={task}")).demo(0)
         q = demo[(FOLLOWER, POS)].double().numpy()
         axis = UpDownAxis.from_demos([q])
         got[task] = (axis.cycles(q), axis.stops_after(q, 0.1))

@@ -1,4 +1,5 @@
-"""CRANE-X7 model against shared/crane_x7/facts.md, and its registration with robosuite."""
+"""CRANE-X7 model against the robot's published numbers (RT Corporation's link and servo table,
+ROBOTIS servo datasheets), and its registration with robosuite."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import pytest
 
 from ssm_imitation.robot.leader import ARM_ACTUATORS, ARM_JOINTS, FINGER_A, FINGER_ACTUATOR, FINGER_B, LeaderArm
 
-# facts.md: axis, limits (rad), servo torque limit (N*m)
+# published: axis, limits (rad), servo torque limit (N*m)
 AXES = {
     "robot0_joint1": ((0, 0, 1), (-2.7402, 2.7402)),
     "robot0_joint2": ((0, -1, 0), (-1.5708, 1.5708)),
@@ -21,7 +22,7 @@ AXES = {
     FINGER_B: ((0, 1, 0), (-0.0873, 1.5708)),
 }
 TORQUE_LIMIT = [4.1, 10.6, 4.1, 4.1, 4.1, 4.1, 4.1, 4.1]
-# facts.md link table: mass, CoM, (Ixx, Iyy, Izz), (Ixy, Ixz, Iyz), rotated +90 deg about X?
+# published link table: mass, CoM, (Ixx, Iyy, Izz), (Ixy, Ixz, Iyz), rotated +90 deg about X?
 LINKS = {
     "robot0_link1": (0.253, (0.000243, -0.000105, 0.046950), (1.787e-4, 1.763e-4, 8.959e-5), (-7.3e-8, 8.89e-7, 6.23e-7), False),
     "robot0_link2": (0.136, (0.000031, 0.034172, 0.000019), (1.681e-4, 9.620e-5, 1.345e-4), (2.1e-8, -4.00e-7, 6.2e-8), True),
@@ -114,7 +115,7 @@ def test_gripper_mimic_and_fingertip_gap(arm):
         th = np.radians(deg)
         m, d = _pose(arm, np.array([0, 0, 0, 0, 0, 0, 0, th]))
         gap = abs(d.geom_xpos[pad_b.id][0] - d.geom_xpos[pad_a.id][0]) - pad_a.size[0] - pad_b.size[0]
-        assert gap == pytest.approx(0.12 * np.sin(th), abs=0.006), deg  # facts: "roughly 0.12 sin(theta)"
+        assert gap == pytest.approx(0.12 * np.sin(th), abs=0.006), deg  # published: "roughly 0.12 sin(theta)"
     m, d = _pose(arm, np.zeros(8))
     gap0 = abs(d.geom_xpos[pad_b.id][0] - d.geom_xpos[pad_a.id][0]) - pad_a.size[0] - pad_b.size[0]
     assert abs(gap0) < 1e-6  # the pads meet at 0 rad (closed)

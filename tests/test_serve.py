@@ -16,11 +16,10 @@ from tensordict import TensorDict
 from torchrl.envs.utils import step_mdp
 
 from ssm_imitation import load_policy
-from ssm_imitation.config import compose
+from ssm_imitation.config import compose, resolved
 from ssm_imitation.keys import ACTION, IS_INIT, OBSERVATION
-from ssm_imitation.serve import EPISODE_START, REQUEST, PolicyClient, make_server
+from ssm_imitation.serve import REQUEST, PolicyClient, make_server
 from ssm_imitation.train.checkpoint import MODEL_FILE, build_model, save_checkpoint
-from ssm_imitation.train.trainer import resolved
 
 STEPS = 30
 

@@ -139,26 +139,26 @@ def test_drop_is_free_flight_after_a_touch():
 def test_cup_placed_upright_in_square_succeeds(cup_env):
     centre = cup_env.anchors()["target"] + np.array([0.03, -0.04, 0.045])  # off-centre, inside the square
     put(cup_env, centre)
-    assert cup_env.success()
-    assert cup_env.failure_kind() is None
+    assert cup_env.outcome().success
+    assert cup_env.outcome().failure_kind is None
     put(cup_env, centre, quat=quat_about_x(0.2))  # 11 deg: within the 15 deg bound
-    assert cup_env.success()
+    assert cup_env.outcome().success
 
 
 def test_cup_tipped_or_outside_is_rejected(cup_env):
     target = cup_env.anchors()["target"]
     put(cup_env, target + [0.0, 0.0, 0.035], quat=quat_about_x(np.pi / 2))  # lying on its side
-    assert not cup_env.success()
-    assert cup_env.failure_kind() == "tipped"
+    assert not cup_env.outcome().success
+    assert cup_env.outcome().failure_kind == "tipped"
     put(cup_env, target + [0.0, 0.0, 0.045], quat=quat_about_x(0.35))  # 20 deg
-    assert not cup_env.success()
+    assert not cup_env.outcome().success
     put(cup_env, target + [0.065, 0.0, 0.045])  # centre 5 mm past the square's edge
-    assert not cup_env.success()
+    assert not cup_env.outcome().success
     cup_env.history.moved = True  # it was carried there
-    assert cup_env.failure_kind() == "outside"
+    assert cup_env.outcome().failure_kind == "outside"
     cup_env.history = TrialHistory()
     put(cup_env, target + [0.0, 0.0, 0.1])  # over the square but in the air
-    assert not cup_env.success()
+    assert not cup_env.outcome().success
 
 
 def test_cup_still_held_is_rejected(cup_env):
@@ -166,41 +166,41 @@ def test_cup_still_held_is_rejected(cup_env):
     grasp(cup_env, centre, SIDE_GRASP, centre, fingers=0.55)  # pads ~4 mm into the walls
     state = cup_env.object_state()
     assert state.in_target and state.touching_gripper
-    assert not cup_env.success()
-    assert cup_env.failure_kind() == "not_released"
+    assert not cup_env.outcome().success
+    assert cup_env.outcome().failure_kind == "not_released"
     put(cup_env, centre, fingers=0.3)  # not touched, but the fingers are still closed
     assert not cup_env.object_state().touching_gripper
-    assert not cup_env.success()
-    assert cup_env.failure_kind() == "not_released"
+    assert not cup_env.outcome().success
+    assert cup_env.outcome().failure_kind == "not_released"
 
 
 def test_box_in_case_succeeds(case_env):
     put(case_env, case_env.anchors()["case"] + np.array([0.004, -0.008, 0.04]))
-    assert case_env.success()
-    assert case_env.failure_kind() is None
+    assert case_env.outcome().success
+    assert case_env.outcome().failure_kind is None
 
 
 def test_box_outside_tipped_or_on_rim_is_rejected(case_env):
     floor = case_env.anchors()["case"]
     put(case_env, floor + [0.0, 0.09, 0.035])  # beside the case, on the table (floor top is 5 mm up)
-    assert not case_env.success()
+    assert not case_env.outcome().success
     case_env.history.moved = True
-    assert case_env.failure_kind() == "outside"
+    assert case_env.outcome().failure_kind == "outside"
     put(case_env, floor + [0.0, 0.0, 0.05 + 0.04])  # lying across the rim, not inserted
-    assert not case_env.success()
-    assert case_env.failure_kind() == "outside"
+    assert not case_env.outcome().success
+    assert case_env.outcome().failure_kind == "outside"
     case_env.history = TrialHistory()
     put(case_env, floor + [0.0, 0.0, 0.045], quat=quat_about_x(0.35))  # leaning 20 deg on a long wall
-    assert not case_env.success()
-    assert case_env.failure_kind() == "tipped"
+    assert not case_env.outcome().success
+    assert case_env.outcome().failure_kind == "tipped"
 
 
 def test_box_still_held_is_rejected(case_env):
     centre = case_env.anchors()["case"] + np.array([0.0, 0.0, 0.04])
     grasp(case_env, centre, TOP_GRASP, centre + [0.0, 0.0, 0.025], fingers=0.2)  # pinched across 3 cm
     assert case_env.object_state().touching_gripper
-    assert not case_env.success()
-    assert case_env.failure_kind() == "not_released"
+    assert not case_env.outcome().success
+    assert case_env.outcome().failure_kind == "not_released"
 
 
 def test_drop_detected_while_stepping(cup_env):
@@ -211,7 +211,7 @@ def test_drop_detected_while_stepping(cup_env):
     for _ in range(3):
         cup_env.step(hold)
     assert cup_env.history.dropped
-    assert cup_env.failure_kind() == "dropped"
+    assert cup_env.outcome().failure_kind == "dropped"
 
 
 def test_motion_tasks_have_no_objects_and_never_succeed():
@@ -219,8 +219,8 @@ def test_motion_tasks_have_no_objects_and_never_succeed():
     assert env.object_poses() == {} and env.anchors() == {}
     hold = np.concatenate([env.signals()[("follower", "pos")], np.zeros(8)])
     env.step(hold)
-    assert not env.success()
-    assert env.failure_kind() is None
+    assert not env.outcome().success
+    assert env.outcome().failure_kind is None
 
 
 def _arm_targets(env, points, rot):

@@ -7,13 +7,14 @@ import torch
 from synthetic_demos import write_synthetic_demos
 
 from ssm_imitation import load_policy
-from ssm_imitation.config import compose
+from ssm_imitation.config import ConfigError, compose, resolved
+from ssm_imitation.data.batching import make_batch
 from ssm_imitation.evaluate.offline import evaluate_offline
 from ssm_imitation.keys import ACTION, IS_INIT, LEADER, OBSERVATION, POS, TORQUE
-from ssm_imitation.train import CheckpointError, ConfigError, train
+from ssm_imitation.models.sequence import eval_pass
+from ssm_imitation.train import CheckpointError, train, train_key
 from ssm_imitation.train import trainer as trainer_mod
 from ssm_imitation.train.checkpoint import MODEL_FILE, TRAIN_STATE_FILE, load_train_state
-from ssm_imitation.train.sequences import make_batch, predict_episodes
 from ssm_imitation.train.trainer import normalization_stats, split_train_val
 
 LENGTHS = [30, 34, 38, 30, 42, 36, 31, 40]  # model steps per synthetic demo
@@ -24,6 +25,17 @@ def tiny_cfg(tmp_path, *overrides):
                     "train.epochs=3", "train.checkpoint_every=1", *overrides])
 
 
+def fit(cfg, demos, run):
+    """The app's train stage: `train` on the config's subtrees."""
+    return train(cfg.train, cfg.model, cfg.window, demos, run, seed=int(cfg.seed), key=train_key(cfg),
+                 record=resolved(cfg))
+
+
+def predict(model, episodes, horizon):
+    batch = make_batch(episodes, horizon)
+    return batch, eval_pass(model, batch.obs, batch.is_init)[ACTION]
+
+
 @pytest.fixture(scope="module")
 def demos(tmp_path_factory):
     return write_synthetic_demos(tiny_cfg(tmp_path_factory.mktemp("data")), LENGTHS)
@@ -32,7 +44,7 @@ def demos(tmp_path_factory):
 @pytest.fixture(scope="module")
 def trained(demos, tmp_path_factory):
     run = tmp_path_factory.mktemp("run")
-    return train(tiny_cfg(run), demos, run), run
+    return fit(tiny_cfg(run), demos, run), run
 
 
 def test_targets_are_the_leader_horizon_steps_ahead_and_masked(demos):
@@ -59,8 +71,8 @@ def test_validation_split_never_includes_test_demos(demos):
 
 def test_normalisation_comes_from_the_fitting_demos_only(trained, demos):
     result, _ = trained
-    fit = [ep for ep in demos.episodes("train") if int(ep["episode"][0]) in result.fit_episodes]
-    obs_mean, obs_std, act_mean, act_std = normalization_stats(fit, 1)
+    fitting = [ep for ep in demos.episodes("train") if int(ep["episode"][0]) in result.fit_episodes]
+    obs_mean, obs_std, act_mean, act_std = normalization_stats(fitting, 1)
     assert torch.equal(result.model.obs_mean, obs_mean) and torch.equal(result.model.act_std, act_std)
     everything = normalization_stats(demos.episodes("all"), 1)
     assert not torch.allclose(result.model.obs_mean, everything[0])
@@ -75,7 +87,7 @@ def test_recurrent_models_train_in_chunks_with_carried_state(demos, tmp_path, mo
         return real(model, obs, is_init, state)
 
     monkeypatch.setattr(trainer_mod, "run_sequence", spy)
-    train(tiny_cfg(tmp_path, "train.epochs=1", "train.batch_size=6"), demos, tmp_path)
+    fit(tiny_cfg(tmp_path, "train.epochs=1", "train.batch_size=6"), demos, tmp_path)
     # 5 fitting demos in one batch padded to the longest: chunks of 20, the state carried after the first
     longest = max(LENGTHS[i] for i in demos.indices("train"))
     assert [c[0] for c in calls] == [20] * (longest // 20) + ([longest % 20] if longest % 20 else [])
@@ -93,11 +105,11 @@ def test_loss_falls_and_run_folder_has_curves(trained):
 def test_checkpoint_reload_gives_identical_predictions(trained, demos):
     result, run = trained
     test = demos.episodes("test")
-    _, want = predict_episodes(result.model, test, 1)
+    _, want = predict(result.model, test, 1)
     for path in (run, run / MODEL_FILE):
         policy = load_policy(path)
         assert not policy.training
-        _, got = predict_episodes(policy, test, 1)
+        _, got = predict(policy, test, 1)
         assert torch.equal(got, want)
     # step mode by default: one control step of a batch of 2
     from tensordict import TensorDict
@@ -107,7 +119,7 @@ def test_checkpoint_reload_gives_identical_predictions(trained, demos):
 
 
 def test_resume_after_interruption_ends_like_an_uninterrupted_run(demos, tmp_path, monkeypatch):
-    straight = train(tiny_cfg(tmp_path / "a"), demos, tmp_path / "a")
+    straight = fit(tiny_cfg(tmp_path / "a"), demos, tmp_path / "a")
     real, calls = trainer_mod._train_epoch, []
 
     def interrupted(*args):
@@ -118,28 +130,28 @@ def test_resume_after_interruption_ends_like_an_uninterrupted_run(demos, tmp_pat
 
     monkeypatch.setattr(trainer_mod, "_train_epoch", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        train(tiny_cfg(tmp_path / "b"), demos, tmp_path / "b")
+        fit(tiny_cfg(tmp_path / "b"), demos, tmp_path / "b")
     assert len(load_train_state(tmp_path / "b" / TRAIN_STATE_FILE)["history"]) == 2
     monkeypatch.setattr(trainer_mod, "_train_epoch", real)
-    resumed = train(tiny_cfg(tmp_path / "b"), demos, tmp_path / "b")
+    resumed = fit(tiny_cfg(tmp_path / "b"), demos, tmp_path / "b")
     assert resumed.resumed_from_epoch == 2
     assert [h["train_loss"] for h in resumed.history] == [h["train_loss"] for h in straight.history]
     for k, v in straight.model.state_dict().items():
         assert torch.equal(resumed.model.state_dict()[k], v), k
     # a finished run is not trained again
-    again = train(tiny_cfg(tmp_path / "b"), demos, tmp_path / "b")
+    again = fit(tiny_cfg(tmp_path / "b"), demos, tmp_path / "b")
     assert again.resumed_from_epoch == 3 and again.best_epoch == straight.best_epoch
 
 
 def test_a_run_folder_of_another_config_is_not_resumed(trained, demos):
     _, run = trained
     with pytest.raises(ConfigError, match="another config"):
-        train(tiny_cfg(run, "train.lr=0.01"), demos, run)
+        fit(tiny_cfg(run, "train.lr=0.01"), demos, run)
 
 
 def test_window_longer_than_an_episode_is_rejected(demos, tmp_path):
     with pytest.raises(ConfigError, match="longer than the shortest training episode"):
-        train(tiny_cfg(tmp_path, "window.length=35"), demos, tmp_path)
+        fit(tiny_cfg(tmp_path, "window.length=35"), demos, tmp_path)
 
 
 def test_damaged_checkpoint_is_a_clear_error(trained, tmp_path):
@@ -155,7 +167,7 @@ def test_damaged_checkpoint_is_a_clear_error(trained, tmp_path):
 def test_offline_rmse_joins_angles_and_torques(trained, demos):
     result, run = trained
     cfg = tiny_cfg(run)
-    m = evaluate_offline(result.model, demos, cfg)
+    m = evaluate_offline(result.model, demos, horizon=int(cfg.train.horizon))
     assert m["episodes"] == demos.indices("test") and m["n_trials"] == 2
     for a, p, t in zip(m["rmse"]["per_trial"], m["rmse_pos_rad"]["per_trial"], m["rmse_torque_nm"]["per_trial"]):
         assert a == pytest.approx(((p**2 + t**2) / 2) ** 0.5, rel=1e-5)  # 8 angles + 8 torques

@@ -38,14 +38,14 @@ def _one_core() -> int:
 
 
 def bench(task: str, trials: int) -> dict:
-    from ssm_imitation.collect import Teleoperation
     from ssm_imitation.config import compose
     from ssm_imitation.control.reference import PolicyReference
     from ssm_imitation.robot.leader import AXIS_JOINTS, FINGER_B
     from ssm_imitation.seeding import derive_seed
+    from ssm_imitation.teleop.session import Teleoperation
 
     cfg = compose([f"task={task}", "data.root=/tmp/ssm_imitation_bench"])
-    session = Teleoperation(cfg)
+    session = Teleoperation(cfg.task, cfg.collect, cfg.bilateral, seed=int(cfg.seed))
     session.run(derive_seed(0, "bench", 0))  # warm-up (numba caches, first allocations)
     sim = wall = 0.0
     for k in range(trials):

@@ -22,8 +22,10 @@ from hydra.utils import instantiate
 from tensordict.nn import TensorDictModuleBase
 
 from ssm_imitation.config import compose
-from ssm_imitation.evaluate.online import execution_period, make_actor, make_eval_env, run_trials, trial_seeds
+from ssm_imitation.envs.factory import make_eval_env
+from ssm_imitation.evaluate.online import run_trials, trial_seeds
 from ssm_imitation.keys import ACTION, IS_INIT, OBSERVATION
+from ssm_imitation.policy import execution_period, make_policy, policy_primers
 
 
 class ReplayActions(TensorDictModuleBase):
@@ -31,6 +33,7 @@ class ReplayActions(TensorDictModuleBase):
 
     in_keys = [IS_INIT]
     out_keys = [ACTION]
+    act_dim = 16
 
     def __init__(self, actions: torch.Tensor):
         super().__init__()
@@ -70,18 +73,18 @@ class Bench:
     """One env per policy; trials timed after a warm-up trial, alternating between policies."""
 
     def __init__(self, cfg, policy):
-        self.period = execution_period(cfg)
-        self.seed = trial_seeds(cfg, 1)[0]
-        self.steps = round(cfg.task.max_duration / self.period)
-        self.actor = make_actor(policy, cfg.evaluate.lpf_tau, self.period)
-        self.env = make_eval_env(cfg, self.actor, self.period, seed=self.seed)
+        self.period = execution_period(cfg.task.control_period, cfg.evaluate.control_period)
+        self.seed = trial_seeds(cfg.seed, cfg.task.name, 1)[0]
+        self.actor = make_policy(policy, cfg.evaluate.lpf_tau, self.period)
+        self.env, self.subs = make_eval_env(cfg.task, cfg.bilateral, self.period, cfg.collect.obs_signals,
+                                            primers=policy_primers(self.actor), seed=self.seed)
         self.actions = self.trial()[3]  # warm-up; its commands drive the reference trials
 
     def trial(self) -> tuple[float, float, int, torch.Tensor]:
         """(wall s, policy s, steps, commands [T, 16]) of one trial."""
         self.actor.seconds = 0.0
         t0 = time.perf_counter()
-        (trial,) = run_trials(self.env, self.actor, [self.seed], max_steps=self.steps)
+        (trial,) = run_trials(self.env, self.subs, self.actor, [self.seed])
         wall = time.perf_counter() - t0
         return wall, self.actor.seconds, len(trial.reference), torch.as_tensor(trial.reference, dtype=torch.float32)
 
@@ -124,7 +127,7 @@ def main() -> None:
             wall, ref_wall, share, steps = timed(model, reference, args.repeats)
             model.env.close()
             reference.env.close()
-            st = step_time(model.actor.module)
+            st = step_time(model.actor.encoder)
             label = type(policy).__name__
             print(f"{label:<22}{period * 1e3:>6.0f}ms{steps:>7}{wall:>9.2f}{wall / ref_wall:>11.2f}"
                   f"{share:>14.1%}{st * 1e3:>9.3f}{st / period:>13.4f}")

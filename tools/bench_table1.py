@@ -31,15 +31,17 @@ def _cfg(row: str, task: str, overrides: list[str]):
 
 def _one(row: str, task: str, cfg, folder: Path, out: Path) -> dict:
     """Train and evaluate one run in this (worker) process; returns its timings and RMSE."""
-    from ssm_imitation.__main__ import _demos
+    from ssm_imitation.config import resolved
+    from ssm_imitation.data import load_demos
     from ssm_imitation.evaluate.offline import evaluate_offline
-    from ssm_imitation.train import train
+    from ssm_imitation.train import train, train_key
 
-    demos = _demos(cfg, folder)
+    demos = load_demos(folder)
     t0, c0 = time.perf_counter(), time.process_time()
-    result = train(cfg, demos, out)
+    result = train(cfg.train, cfg.model, cfg.window, demos, out, seed=int(cfg.seed), key=train_key(cfg),
+                   record=resolved(cfg))
     t1 = time.perf_counter()
-    offline = evaluate_offline(result.model, demos, cfg, out)
+    offline = evaluate_offline(result.model, demos, out, horizon=int(cfg.train.horizon))
     t2 = time.perf_counter()
     return {"row": row, "task": task, "epochs": len(result.history), "train_s": t1 - t0, "eval_s": t2 - t1,
             "cpu_s": time.process_time() - c0, "rmse": offline["rmse"]}
@@ -59,10 +61,10 @@ def main() -> None:
         cfg = cfgs[ROWS[0], task]
         folders[task] = demo_folder(cfg.data.root, cfg.task, cfg.collect, cfg.bilateral, seed=int(cfg.seed))
         if not is_finalized(folders[task]):
-            from ssm_imitation.collect import collect
+            from ssm_imitation.teleop.collection import collect
 
             t0 = time.perf_counter()
-            folders[task] = collect(cfg)
+            folders[task] = collect(cfg.task, cfg.collect, cfg.bilateral, folders[task], seed=int(cfg.seed))
             print(f"collected {task} demos in {time.perf_counter() - t0:.0f} s (not counted): {folders[task]}")
 
     root = Path("outputs") / "bench_table1" / datetime.now().strftime("%Y-%m-%d_%H-%M-%S")

@@ -1,7 +1,7 @@
 # Four-channel bilateral controller (per axis, every 2 ms): position sync theta_l - theta_f -> 0,
 # action-reaction tau_l + tau_f -> 0, a disturbance observer (DOB) per joint and a reaction force
-# observer (RFOB) whose estimate is the recorded torque. Stable values from
-# shared/crane_x7/simulation_notes.md.
+# observer (RFOB) whose estimate is the recorded torque. These are the only defaults of the law
+# (ssm_imitation.control.bilateral.BilateralParams has none); a prototype found them stable at 2 ms.
 kp: 400.0                  # position gain (1/s^2)
 kd: 40.0                   # velocity gain (1/s)
 kf: 1.0                    # force gain (-)

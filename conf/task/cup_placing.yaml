@@ -5,6 +5,9 @@ control_period: 0.1       # model period of the demonstrations and of training (
 max_duration: 16.0        # episode limit (s)
 max_steps: ${ssm.steps:${task.max_duration},${task.control_period}}  # episode limit in model steps
 placement_noise: 0.005    # object placement error bound (m)
+# Closed-loop metrics of the task (ssm_imitation.evaluate.online):
+trajectory_reference: false  # compare each trial's follower with the nearest test demonstration (rad RMS)
+stop_after_cycles: null       # check that the arm completes this many up-down cycles and then stays still; null = no check
 # Layout, in the robot base frame (x forward, y left) on the table top (m); see ssm_imitation/envs/base.py.
 object_pos: [0.27, 0.10]  # nominal centre of the cup's bottom (m)
 target_pos: [0.27, -0.10] # centre of the 12 cm target square (m)

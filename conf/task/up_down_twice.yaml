@@ -5,3 +5,6 @@ control_period: 0.1       # model period of the demonstrations and of training (
 max_duration: 12.0        # episode limit (s)
 max_steps: ${ssm.steps:${task.max_duration},${task.control_period}}  # episode limit in model steps
 placement_noise: 0.005    # object placement error bound (m)
+# Closed-loop metrics of the task (ssm_imitation.evaluate.online):
+trajectory_reference: true  # compare each trial's follower with the nearest test demonstration (rad RMS)
+stop_after_cycles: 2       # check that the arm completes this many up-down cycles and then stays still; null = no check

@@ -24,7 +24,7 @@ The DOB makes each joint its nominal inertia driven by tau_ref (within its bandw
 difference mode obeys  a_d = -Kp theta_d - Kd omega_d  (theta_d = theta_l - theta_f -> 0) and the
 common mode  J (a_l + a_f) = -Kf (tau_reac_l + tau_reac_f): in contact (no common-mode motion)
 tau_l + tau_f -> 0, in free space the sum is the inertial torque of the motion (the operator feels
-2J/Kf plus both arms' friction). Sign convention (simulation_notes.md): reaction = minus the applied
+2J/Kf plus both arms' friction). Sign convention: reaction = minus the applied
 external torque, so an operator pushing the leader by +u reads tau_l ~ -u.
 
 Nominal inertia: the diagonal of the mass matrix changes about 2x with pose on joints 1-2 (the
@@ -69,20 +69,21 @@ XM540_TORQUE_STEP = 2.409 * 2.69e-3
 
 @dataclass(frozen=True)
 class BilateralParams:
-    """Gains (Kp 1/s^2, Kd 1/s, Kf -), cut-offs (rad/s), sensing options, from the `bilateral` config."""
+    """Gains, cut-offs and sensing options of the law, from the `bilateral` config subtree (whose
+    YAML, conf/bilateral/default.yaml, holds the defaults and where they come from)."""
 
-    kp: float = 400.0
-    kd: float = 40.0
-    kf: float = 1.0
-    cutoff_velocity: float = 80.0
-    cutoff_dob: float = 80.0
-    cutoff_rfob: float = 80.0
-    nominal_inertia: str = "scheduled"
-    encoder_counts: int = 4096  # counts per revolution; 0 = ideal angle
-    torque_quantisation: bool = True  # servo current resolution (2.69 mA * torque constant)
-    torque_noise_std: float = 0.0  # N*m, Gaussian noise on the measured motor torque
-    seed: int = 0  # for the torque noise
-    no_load_speed: float = 4.817  # rad/s, servo no-load speed at 12 V (torque-speed line); 0 = off
+    kp: float  # position gain (1/s^2)
+    kd: float  # velocity gain (1/s)
+    kf: float  # force gain (-)
+    cutoff_velocity: float  # pseudo-differentiation cut-off (rad/s)
+    cutoff_dob: float  # disturbance observer cut-off (rad/s)
+    cutoff_rfob: float  # reaction force observer cut-off (rad/s)
+    nominal_inertia: str  # "scheduled" (mass-matrix diagonal every step) or "constant" (at reset)
+    encoder_counts: int  # counts per revolution; 0 = ideal angle
+    torque_quantisation: bool  # servo current resolution (2.69 mA * torque constant)
+    torque_noise_std: float  # N*m, Gaussian noise on the measured motor torque
+    seed: int  # for the torque noise
+    no_load_speed: float  # rad/s, servo no-load speed (torque-speed line); 0 = off
 
     _NUMERIC = {"kp": float, "kd": float, "kf": float, "cutoff_velocity": float, "cutoff_dob": float,
                 "cutoff_rfob": float, "torque_noise_std": float, "encoder_counts": int, "seed": int,
@@ -103,11 +104,9 @@ class BilateralParams:
             raise ValueError(f"bilateral.torque_noise_std must be >= 0 N*m, got {self.torque_noise_std!r}")
 
     @classmethod
-    def from_config(cls, cfg: Mapping | None) -> "BilateralParams":
+    def from_config(cls, cfg: Mapping) -> "BilateralParams":
         """Build from the `bilateral` config subtree (DictConfig or dict, resolved); unknown keys are an
         error. `cutoff` is the default of the three cut-offs; `policy_reference` is not the law's."""
-        if cfg is None:
-            return cls()
         d = {k: v for k, v in cfg.items() if k not in ("cutoff", "policy_reference")}
         for k in ("cutoff_velocity", "cutoff_dob", "cutoff_rfob"):
             if d.get(k) is None and cfg.get("cutoff") is not None:
@@ -115,6 +114,9 @@ class BilateralParams:
         unknown = sorted(set(d) - set(cls.__dataclass_fields__))
         if unknown:
             raise KeyError(f"unknown bilateral config keys {unknown}; known: {sorted(cls.__dataclass_fields__)} + cutoff, policy_reference")
+        missing = sorted(set(cls.__dataclass_fields__) - set(d))
+        if missing:
+            raise KeyError(f"bilateral config lacks {missing} (conf/bilateral/default.yaml has them all)")
         for k, kind in cls._NUMERIC.items():
             if k in d:
                 try:

@@ -27,6 +27,7 @@ from robosuite.controllers.composite.composite_controller import CompositeContro
 from ssm_imitation.control.bilateral import ArmBinding, BilateralLaw, BilateralParams
 from ssm_imitation.control.reference import LeaderReference, PolicyReference
 from ssm_imitation.keys import FOLLOWER, LEADER, N_AXES, POS, TORQUE, VEL
+from ssm_imitation.simulation import raw_data, raw_model
 
 NAME = "BILATERAL"
 PART = "right"
@@ -34,13 +35,12 @@ PART = "right"
 
 def controller_config(bilateral_cfg: Mapping | None = None) -> dict:
     """robosuite composite-controller config for BILATERAL from the `bilateral` config subtree
-    (None: conf/bilateral/default.yaml). Pass as `robosuite.make(..., controller_configs=...)`."""
+    (None: the packaged default, `default_config("bilateral")`). Pass as
+    `robosuite.make(..., controller_configs=...)`."""
     if bilateral_cfg is None:
-        from omegaconf import OmegaConf
+        from ssm_imitation.config import default_config
 
-        from ssm_imitation.config import conf_dir
-
-        bilateral_cfg = OmegaConf.load(conf_dir() / "bilateral" / "default.yaml")
+        bilateral_cfg = default_config("bilateral")
     if hasattr(bilateral_cfg, "_get_node"):  # DictConfig
         from omegaconf import OmegaConf
 
@@ -59,7 +59,7 @@ class BilateralJointController:
 
     def __init__(self, sim, joint_ids, actuator_ids, mimic_joint_id, params: BilateralParams, policy_mode: str = "hold"):
         self.sim = sim
-        self.model, self.data = sim.model._model, sim.data._data
+        self.model, self.data = raw_model(sim), raw_data(sim)
         self.dt = float(self.model.opt.timestep)
         self.params = params
         self.binding = ArmBinding.from_ids(self.model, self.data, joint_ids, actuator_ids, mimic_joint_id)
@@ -139,13 +139,13 @@ class BilateralCompositeController(CompositeController):
         grip_cfg = self.part_controller_config.get(f"{PART}_gripper")
         if grip_cfg is None:
             raise ValueError("BILATERAL needs the CRANE-X7 gripper (axis 8 = finger A)")
-        model = self.sim.model._model
+        model = raw_model(self.sim)
         joints = list(arm_cfg["joint_indexes"]["joints"]) + [grip_cfg["joint_indexes"]["joints"][0]]
         arm_acts = [model.actuator(n).id for n in self.robot_model.arm_actuators]
         acts = arm_acts + [grip_cfg["joint_indexes"]["actuators"][0]]
         mimic = grip_cfg["joint_indexes"]["joints"][1]
         cfg = self.composite_controller_specific_config or {}
-        params = BilateralParams.from_config(cfg or None)
+        params = BilateralParams.from_config(cfg)
         part = BilateralJointController(self.sim, joints, acts, mimic, params, cfg.get("policy_reference", "hold"))
         self.part_controllers[PART] = part
         jr = model.jnt_range[joints]

@@ -2,14 +2,33 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Protocol
+from typing import Protocol
 
 import numpy as np
 
+from ssm_imitation.control.bilateral import ArmBinding
 from ssm_imitation.keys import N_AXES
 
-if TYPE_CHECKING:
-    from ssm_imitation.robot.leader import LeaderArm
+
+class Leader(Protocol):
+    """The leader arm as the controller sees it (ssm_imitation.robot.LeaderArm is one): 8 axes,
+    stepped in lockstep with the follower."""
+
+    q: np.ndarray  # [8] rad, view of the arm's angles
+    qd: np.ndarray  # [8] rad/s, view of its rates
+    dt: float  # s, its timestep (the follower's)
+
+    def binding(self) -> ArmBinding:
+        """The 8 axes' indexes in the arm's model, for `BilateralLaw`."""
+
+    def reset(self, q0: np.ndarray) -> None:
+        """At rest at `q0` (rad, [8])."""
+
+    def begin_step(self) -> None:
+        """Position-dependent quantities (mass matrix, bias forces) at the current state."""
+
+    def step(self, tau_ext: np.ndarray) -> None:
+        """Advance one timestep with the bilateral torque in its actuators plus `tau_ext` (N*m, [8])."""
 
 
 class Operator(Protocol):
@@ -22,7 +41,7 @@ class LeaderReference:
     """Teleoperation: every 2 ms the operator's torque plus the bilateral torque drive the leader,
     which is stepped in lockstep with the follower."""
 
-    def __init__(self, leader: LeaderArm, operator: Operator):
+    def __init__(self, leader: Leader, operator: Operator):
         if not callable(getattr(operator, "torque", None)):
             raise TypeError(f"operator must have torque(t, q, qd) -> [8] N*m, got {type(operator).__name__}")
         self.leader = leader

@@ -14,6 +14,8 @@ config are (x, y) in that base frame (m). Poses: position (m) + quaternion (w, x
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from robosuite.environments.base import REGISTERED_ENVS
 from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
@@ -24,6 +26,7 @@ from robosuite.utils.observables import Observable, sensor
 from robosuite.utils.placement_samplers import UniformRandomSampler
 
 from ssm_imitation import keys
+from ssm_imitation.config import episode_steps
 from ssm_imitation.envs import detect
 from ssm_imitation.robot.crane_x7 import TABLE_HEIGHT as TABLE_TOP_Z  # world height of the table top (m)
 
@@ -34,13 +37,17 @@ RESTING_TOLERANCE = 0.02  # |centre height - upright resting height| of an objec
 BELOW_TABLE = 0.02  # object centre this far under the table top: it fell off (m)
 
 
-def load_task_cfg(task_name: str) -> dict:
-    """The task config conf/task/<task_name>.yaml, resolved, as a plain dict."""
-    from omegaconf import OmegaConf
+@dataclass(frozen=True)
+class Outcome:
+    """How a trial stands (the one rule, used by collection and evaluation)."""
 
-    from ssm_imitation.config import compose
+    success: bool | None  # object in the target, upright, released; None: the task has no success criterion
+    failure_kind: str | None  # keys.FAILURE_KINDS, None on success (and for a criterion-less task without failure)
 
-    return OmegaConf.to_container(compose([f"task={task_name}"]).task, resolve=True)
+    @property
+    def ok(self) -> bool:
+        """A successful trial; for a task without a success criterion, one without a failure."""
+        return self.failure_kind is None if self.success is None else self.success
 
 
 def signal_obs_name(side: str, signal: str) -> str:
@@ -59,8 +66,8 @@ class TaskEnv(ManipulationEnv):
 
     Args:
         robots: robosuite robot name ("CraneX7").
-        task_cfg: the task config (mapping with the keys of conf/task/*.yaml); None loads
-            conf/task/<task_name>.yaml.
+        task_cfg: the task config (mapping with the keys of conf/task/*.yaml); None takes the
+            packaged one (`ssm_imitation.config.default_config("task", task_name)`).
         control_period: model period (s) overriding task_cfg["control_period"] (e.g. 0.025).
         controller_configs: robosuite composite controller config (the BILATERAL one).
         seed: seed of the env's generator (object placement); `reset(seed=...)` reseeds.
@@ -84,7 +91,11 @@ class TaskEnv(ManipulationEnv):
         render_camera: str = "frontview",
         renderer: str = "mjviewer",
     ):
-        task = load_task_cfg(self.task_name) if task_cfg is None else dict(task_cfg)
+        if task_cfg is None:
+            from ssm_imitation.config import default_config
+
+            task_cfg = default_config("task", self.task_name)
+        task = dict(task_cfg)
         missing = [k for k in self.required_keys if k not in task]
         if missing:
             name = type(self).__name__
@@ -112,7 +123,7 @@ class TaskEnv(ManipulationEnv):
             render_camera=render_camera,
             control_freq=1.0 / self.control_period,
             lite_physics=True,
-            horizon=int(round(self.max_duration / self.control_period)),
+            horizon=episode_steps(self.max_duration, self.control_period),
             ignore_done=False,
             hard_reset=False,
             renderer=renderer,
@@ -223,7 +234,7 @@ class TaskEnv(ManipulationEnv):
 
     def step(self, action):
         """One control period; returns robosuite's (observations, reward, done, info), info holding
-        "success" and "failure_kind" (as success() and failure_kind())."""
+        "success" and "failure_kind" (as outcome())."""
         if self.done:
             raise ValueError("executing action in terminated episode")
         if len(action) != self.action_dim:
@@ -255,12 +266,13 @@ class TaskEnv(ManipulationEnv):
         """Saturation flag, horizon, and the trial outcome (one contact query)."""
         self.history.count_period(bool(self.robots[0].composite_controller.saturated()))
         self.done = self.timestep >= self.horizon and not self.ignore_done
-        ok, why = self._outcome()
-        return float(ok), self.done, {"success": ok, "failure_kind": why}
+        outcome = self.outcome()
+        return float(bool(outcome.success)), self.done, {"success": bool(outcome.success),
+                                                        "failure_kind": outcome.failure_kind}
 
     def reward(self, action=None) -> float:
         """1.0 when the task succeeds, else 0.0."""
-        return float(self.success())
+        return float(bool(self.outcome().success))
 
     # ----- what the trial looks like ---------------------------------------------------------
     def signals(self) -> dict:
@@ -275,7 +287,7 @@ class TaskEnv(ManipulationEnv):
     def item_pose(self) -> np.ndarray:
         """[7] pose of the task object: centre (m) + quaternion (w, x, y, z)."""
         a = self._item_qpos[0]
-        return self.sim.data._data.qpos[a : a + 7].copy()
+        return self.sim.data.qpos[a : a + 7].copy()
 
     def object_poses(self) -> dict[str, np.ndarray]:
         """Poses [7] of the free task objects by name ({} for motion-only tasks)."""
@@ -289,7 +301,7 @@ class TaskEnv(ManipulationEnv):
         """(touching the gripper, touching anything else) for the item, from the current contacts."""
         touching = supported = False
         item, grip = self._item_geoms, self._gripper_geoms
-        for g1, g2 in self.sim.data._data.contact.geom.tolist():  # a few to a few tens of pairs
+        for g1, g2 in self.sim.data.contact.geom.tolist():  # a few to a few tens of pairs
             other = g2 if g1 in item else g1 if g2 in item else None
             if other is not None:
                 if other in grip:
@@ -320,24 +332,17 @@ class TaskEnv(ManipulationEnv):
             fingers_open=bool(self.sim.data.qpos[self._finger_qpos] >= self.task_cfg["release_angle"]),
         )
 
-    def _outcome(self) -> tuple[bool, str | None]:
-        """(success, failure kind) at the current state; see success() and failure_kind()."""
+    def outcome(self) -> Outcome:
+        """The trial's outcome if it ended now. Object tasks: success (object in the target,
+        upright, released) or the first failure kind that applies (detect.failure_kind). Motion-only
+        tasks have no success criterion: success None, failure "saturation" if the torque limits
+        bound for a sustained share of the trial (detect.SATURATION_SHARE), else None."""
         if self.item is None:
-            return False, ("saturation" if self.history.saturation_failed else None)
+            return Outcome(None, "saturation" if self.history.saturation_failed else None)
         state, limit = self.object_state(), self.task_cfg["tilt_limit"]
         below = bool(state.pos[2] < TABLE_TOP_Z - BELOW_TABLE)
         why = detect.failure_kind(state, self.history, limit, below)  # None exactly on success
-        return why is None, why
-
-    def success(self) -> bool:
-        """Object in the target, upright, released (never for the motion-only tasks)."""
-        return self._outcome()[0]
-
-    def failure_kind(self) -> str | None:
-        """Why the trial failed if it ended now (keys.FAILURE_KINDS), None on success. Motion-only
-        tasks have no success criterion: "saturation" if the torque limits bound for a sustained share
-        of the trial (detect.SATURATION_SHARE), else None."""
-        return self._outcome()[1]
+        return Outcome(why is None, why)
 
 
 REGISTERED_ENVS.pop(TaskEnv.__name__)  # a base class, not a task (robosuite registers every env class)

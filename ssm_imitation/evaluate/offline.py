@@ -14,11 +14,10 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from omegaconf import DictConfig
-
+from ssm_imitation.data.batching import make_batch
 from ssm_imitation.evaluate.state_response import state_responses
 from ssm_imitation.keys import ACTION, EPISODE, N_AXES, TIME
-from ssm_imitation.train.sequences import eval_pass, make_batch
+from ssm_imitation.models.sequence import eval_pass
 
 PREDICTION_PNG = "figures/offline_prediction.png"
 
@@ -29,19 +28,20 @@ def _stats(per_trial: list[float]) -> dict:
             "per_trial": [float(x) for x in a]}
 
 
-def evaluate_offline(model, demos, cfg: DictConfig, run_dir: str | Path | None = None) -> dict:
-    """RMSE of `model` on `demos`' test split; with `run_dir`, also the prediction figure.
+def evaluate_offline(model, demos, run_dir: str | Path | None = None, *, horizon: int) -> dict:
+    """RMSE of `model` predicting the leader `horizon` model steps ahead (train.horizon) on `demos`'
+    test split; with `run_dir`, also the prediction figure.
 
     Returns {"n_trials", "episodes", "horizon_steps", "rmse" (rad and N*m together), "rmse_pos_rad",
     "rmse_torque_nm", "rmse_normalised"}, each RMSE as {"mean", "std", "per_trial"}, and for Mamba
     "state_response" (evaluate/state_response.py).
     """
-    horizon = int(cfg.train.horizon)
+    horizon = int(horizon)
     episodes = demos.episodes("test")
     if not episodes:
         raise ValueError("the demonstration set has no test episodes")
     batch = make_batch(episodes, horizon)
-    out = eval_pass(model, batch)
+    out = eval_pass(model, batch.obs, batch.is_init)
     pred = out[ACTION]
     with torch.no_grad():
         norm_err = model.normalize_action(pred) - model.normalize_action(batch.target)

@@ -13,8 +13,9 @@ from pathlib import Path
 import torch
 from tensordict import TensorDict
 
+from ssm_imitation.data.batching import EpisodeBatch, make_batch
 from ssm_imitation.keys import MAMBA_SSM, NEXT, TIME
-from ssm_imitation.train.sequences import EpisodeBatch, eval_pass, make_batch, state_keys
+from ssm_imitation.models.sequence import eval_pass, state_keys
 
 STATE_PNG = "figures/state_response.png"
 N_CHANNELS_PLOTTED = 4  # inner channels of block 0 drawn per state axis
@@ -34,7 +35,7 @@ def state_responses(model, episodes: list[TensorDict], run_dir: str | Path | Non
         return None
     if passed is None:
         batch = make_batch(episodes, horizon=1)
-        passed = batch, eval_pass(model, batch)
+        passed = batch, eval_pass(model, batch.obs, batch.is_init)
     h, lengths = passed[1][NEXT, MAMBA_SSM], passed[0].lengths  # h [B, T, n_blocks, d_inner, d_state], padded
     common = min(lengths)
     over_time = torch.stack([h[i, :n].std(dim=0).mean() for i, n in enumerate(lengths)]).mean()

@@ -1,4 +1,5 @@
-"""CRANE-X7 robot and gripper as robosuite models (MJCF in `assets/`, numbers from crane_x7/facts.md).
+"""CRANE-X7 robot and gripper as robosuite models (MJCF in `assets/`; numbers from the published
+link/servo table of rt-net/crane_x7_ros and the ROBOTIS datasheets).
 
 Axes: joints 1-7 of the arm (`CraneX7`) and axis 8 = gripper finger A (`CraneX7Gripper`; finger B
 follows A through an equality constraint). Angles in rad, torques in N*m.

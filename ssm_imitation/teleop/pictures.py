@@ -50,20 +50,21 @@ def plot_signals(demos, path: Path, n: int = 3) -> Path:
     return path
 
 
-def render_stills(cfg, meta: dict, path: Path, size: tuple[int, int] = (360, 480)) -> Path:
-    """Re-simulate demonstration 0 from its seed and render the scene at its key moments."""
+def render_stills(session, meta: dict, path: Path, size: tuple[int, int] = (360, 480)) -> Path:
+    """Re-simulate demonstration 0 from its seed in `session` (a `Teleoperation`) and render the
+    scene at its key moments."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import mujoco
 
-    from ssm_imitation.collect import BASE_BODY, Teleoperation
+    from ssm_imitation.simulation import raw_data, raw_model
+    from ssm_imitation.teleop.session import BASE_BODY
 
-    session = Teleoperation(cfg)
     names = [s.name for s in session.plan.segments]
     wanted = [s for s in STILL_SEGMENTS if s in names] or [names[1], names[-1]]
-    model, data = session.env.sim.model._model, session.env.sim.data._data
+    model, data = raw_model(session.env.sim), raw_data(session.env.sim)
     camera = mujoco.MjvCamera()  # a free camera on the workspace, in front of the robot and to its left
     camera.type = mujoco.mjtCamera.mjCAMERA_FREE
     camera.lookat[:] = data.xpos[model.body(BASE_BODY).id] + np.array([0.22, 0.0, 0.12])
@@ -98,8 +99,9 @@ def render_stills(cfg, meta: dict, path: Path, size: tuple[int, int] = (360, 480
     return path
 
 
-def save_pictures(cfg, demos) -> list[Path]:
-    """Both pictures of the loaded set `demos` (ssm_imitation.data.Demos), written atomically.
+def save_pictures(demos, session) -> list[Path]:
+    """Both pictures of the loaded set `demos` (ssm_imitation.data.Demos), written atomically;
+    `session` (a `Teleoperation` of the set's configs) re-simulates the stills.
 
     Without an OpenGL context (MUJOCO_GL must be set, e.g. to egl, before mujoco is first
     imported) the stills are skipped with a warning; the signal plot is always made."""
@@ -109,7 +111,7 @@ def save_pictures(cfg, demos) -> list[Path]:
 
     out = []
     for name, make in ((SIGNALS_PNG, lambda p: plot_signals(demos, p)),
-                       (STILLS_PNG, lambda p: render_stills(cfg, demos.meta, p))):
+                       (STILLS_PNG, lambda p: render_stills(session, demos.meta, p))):
         try:
             with atomic_path(demos.folder / name) as tmp:
                 make(tmp)

@@ -32,11 +32,13 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from tqdm.auto import tqdm
 
+from ssm_imitation.config import ConfigError
 from ssm_imitation.data.atomic import atomic_write_text
+from ssm_imitation.data.batching import leader_target, make_batch
 from ssm_imitation.keys import ACTION, EPISODE, OBSERVATION
+from ssm_imitation.models.sequence import eval_pass, final_state, run_sequence
 from ssm_imitation.seeding import derive_seed, numpy_rng
 from ssm_imitation.train.checkpoint import MODEL_FILE, TRAIN_STATE_FILE, load_train_state, save_checkpoint, save_train_state
-from ssm_imitation.train.sequences import final_state, leader_target, make_batch, predict_episodes, run_sequence
 
 log = logging.getLogger(__name__)
 
@@ -45,10 +47,6 @@ LOSS_CSV = "loss_curve.csv"
 LOSS_PNG = "figures/loss_curve.png"
 # Config subtrees that decide what a training run computes (data.root and train.checkpoint_every do not).
 TRAIN_KEY_GROUPS = ("seed", "task", "collect", "bilateral", "data", "model", "window", "a_init", "train")
-
-
-class ConfigError(ValueError):
-    """A config that cannot run; the message names the problem and the way out."""
 
 
 @dataclass
@@ -77,11 +75,6 @@ class TrainResult:
             "val_episodes": self.val_episodes,
             "n_parameters": sum(p.numel() for p in self.model.parameters()),
         }
-
-
-def resolved(cfg: DictConfig) -> dict:
-    """The config as plain data, every interpolation resolved (no `hydra` node)."""
-    return OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
 
 
 def train_key(cfg: DictConfig) -> str:
@@ -115,17 +108,16 @@ def normalization_stats(episodes, horizon: int) -> tuple[torch.Tensor, ...]:
             act.mean(0), act.std(0, unbiased=False).clamp_min(STD_FLOOR))
 
 
-def check_lengths(cfg: DictConfig, episodes) -> None:
-    """Reject a window or horizon that does not fit the shortest episode."""
+def check_lengths(window_length: int | None, horizon: int, period_s: float, episodes) -> None:
+    """Reject a window or horizon (model steps of `period_s` s) that does not fit the shortest episode."""
     shortest = min(int(ep.batch_size[0]) for ep in episodes)
-    period = float(cfg.task.control_period)
-    w = cfg.window.length
+    w = window_length
     if w is not None and w > shortest:
         raise ConfigError(
-            f"window.length={w} steps ({w * period:g} s) is longer than the shortest training episode "
-            f"({shortest} steps, {shortest * period:g} s); use a shorter window or window=full")
-    if cfg.train.horizon >= shortest:
-        raise ConfigError(f"train.horizon={cfg.train.horizon} steps leaves no target in a {shortest}-step episode")
+            f"window.length={w} steps ({w * period_s:g} s) is longer than the shortest training episode "
+            f"({shortest} steps, {shortest * period_s:g} s); use a shorter window or window=full")
+    if horizon >= shortest:
+        raise ConfigError(f"train.horizon={horizon} steps leaves no target in a {shortest}-step episode")
 
 
 def _squared_error(model, pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -166,7 +158,8 @@ def _train_epoch(model, optimizer, fit, tc, chunk: int | None, gen: torch.Genera
 
 def validation_loss(model, episodes, horizon: int) -> float:
     """Mean normalised squared error of whole-episode predictions (eval mode)."""
-    batch, pred = predict_episodes(model, episodes, horizon)
+    batch = make_batch(episodes, horizon)
+    pred = eval_pass(model, batch.obs, batch.is_init)[ACTION]
     with torch.no_grad():
         se = _squared_error(model, pred, batch.target, batch.mask)
     return float(se) / (int(batch.mask.sum()) * batch.target.shape[-1])
@@ -180,43 +173,47 @@ def _write_loss_curve(run_dir: Path, history: list[dict]) -> None:
     atomic_write_text(run_dir / LOSS_CSV, buf.getvalue())
 
 
-def train(cfg: DictConfig, demos, run_dir: str | Path) -> TrainResult:
-    """Train `cfg.model` on `demos` (a `Demos`); checkpoints and loss curves go to `run_dir`.
+def train(train_cfg: DictConfig, model_cfg: DictConfig, window_cfg: DictConfig, demos, run_dir: str | Path, *,
+          seed: int, key: str, record: dict) -> TrainResult:
+    """Train the encoder of `model_cfg` on `demos` (a `Demos`); checkpoints and loss curves go to `run_dir`.
 
-    A finished run of the same config in `run_dir` is returned without training again; an
-    unfinished one resumes from `train_state.pt`.
+    `key` (`train_key`) identifies the run for resuming; `record` (the resolved run config, plain
+    data) is stored with the weights, so `load_policy` can rebuild the encoder. A finished run of
+    the same key in `run_dir` is returned without training again; an unfinished one resumes from
+    `train_state.pt`.
     """
     run_dir = Path(run_dir)
-    tc = cfg.train
+    tc = train_cfg
     if int(tc.epochs) < 1 or int(tc.batch_size) < 1 or int(tc.checkpoint_every) < 1:
         raise ConfigError(f"train.epochs, train.batch_size and train.checkpoint_every must be >= 1, got "
                           f"{tc.epochs}, {tc.batch_size}, {tc.checkpoint_every}")
-    key = train_key(cfg)
     by_id = {int(ep[EPISODE][0]): ep for ep in demos.episodes("train")}
-    fit_ids, val_ids = split_train_val(list(by_id), float(tc.val_fraction), int(cfg.seed))
+    fit_ids, val_ids = split_train_val(list(by_id), float(tc.val_fraction), int(seed))
     fit, val = [by_id[i] for i in fit_ids], [by_id[i] for i in val_ids]
-    check_lengths(cfg, fit + val)
+    check_lengths(window_cfg.length, int(tc.horizon), float(demos.meta["task"]["control_period"]), fit + val)
     threads = torch.get_num_threads()
     if tc.num_threads:
         torch.set_num_threads(int(tc.num_threads))
     try:
-        return _fit(cfg, run_dir, key, fit_ids, val_ids, fit, val)
+        return _fit(tc, model_cfg, window_cfg.length, run_dir, seed=int(seed), key=key, record=record,
+                    ids=(fit_ids, val_ids), episodes=(fit, val), label=demos.meta["task"]["name"])
     finally:
         torch.set_num_threads(threads)
 
 
-def _fit(cfg: DictConfig, run_dir: Path, key: str, fit_ids, val_ids, fit, val) -> TrainResult:
+def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_dir: Path, *, seed: int, key: str,
+         record: dict, ids, episodes, label: str) -> TrainResult:
     """The training loop of `train` (resume, epochs, checkpoints, loss curve)."""
     from ssm_imitation.report.figures import plot_loss_curve
 
-    tc = cfg.train
-    torch.manual_seed(derive_seed(int(cfg.seed), "train", "init"))
-    model = instantiate(cfg.model)
+    (fit_ids, val_ids), (fit, val) = ids, episodes
+    torch.manual_seed(derive_seed(seed, "train", "init"))
+    model = instantiate(model_cfg)
     model.set_normalization(*normalization_stats(fit, int(tc.horizon)))
     optimizer = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad],
                                   lr=float(tc.lr), weight_decay=float(tc.weight_decay))
-    gen = torch.Generator().manual_seed(derive_seed(int(cfg.seed), "train", "shuffle"))
-    chunk = cfg.window.length if model.carries_state else None
+    gen = torch.Generator().manual_seed(derive_seed(seed, "train", "shuffle"))
+    chunk = window_length if model.carries_state else None
 
     history: list[dict] = []
     best = {"epoch": 0, "val_loss": math.inf, "weights": None}
@@ -240,12 +237,12 @@ def _fit(cfg: DictConfig, run_dir: Path, key: str, fit_ids, val_ids, fit, val) -
             "torch_rng": torch.get_rng_state(), "shuffle_rng": gen.get_state(), "history": history, "best": best})
         info = {"train_key": key, "best_epoch": best["epoch"], "best_val_loss": best["val_loss"],
                 "epochs_trained": len(history), "epochs": int(tc.epochs), "complete": len(history) >= tc.epochs}
-        save_checkpoint(run_dir / MODEL_FILE, best["weights"], resolved(cfg), info)
+        save_checkpoint(run_dir / MODEL_FILE, best["weights"], record, info)
         _write_loss_curve(run_dir, history)
 
     epochs = int(tc.epochs)
     bar = tqdm(range(len(history), epochs), initial=len(history), total=epochs,
-               desc=f"train {type(model).__name__} {cfg.task.name}", dynamic_ncols=True, leave=False)
+               desc=f"train {type(model).__name__} {label}", dynamic_ncols=True, leave=False)
     for epoch in bar:
         t0 = time.perf_counter()
         train_loss = _train_epoch(model, optimizer, fit, tc, chunk, gen)

@@ -1,6 +1,6 @@
 <!--
-  CRANE-X7 arm (axes 1-7) from primitive geometry and the published numbers in
-  shared/crane_x7/facts.md (link/servo table of rt-net/crane_x7_ros, ROBOTIS servo datasheets).
+  CRANE-X7 arm (axes 1-7) from primitive geometry and the published numbers
+  (link/servo table of rt-net/crane_x7_ros, ROBOTIS servo datasheets).
   No vendor mesh or XML is used. Units: m, kg, kg*m^2, rad, N*m.
 
   Frames: the root body "base" is the mounting surface; the arm points straight up at q = 0.

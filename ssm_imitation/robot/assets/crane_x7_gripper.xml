@@ -1,5 +1,5 @@
 <!--
-  CRANE-X7 one-motor two-finger gripper (axis 8) from primitive geometry and shared/crane_x7/facts.md.
+  CRANE-X7 one-motor two-finger gripper (axis 8) from primitive geometry and the published numbers (RT Corporation, ROBOTIS datasheets).
   Finger A (driven, XM430-W350 in the gripper base) pivots at (-0.012, 0, 0.024) about -Y; finger B
   pivots at (+0.012, 0, 0.024) about +Y and mimics A through an equality constraint (multiplier 1).
   0 rad = closed, +pi/2 = fully open. The root body is mounted on the arm's "right_hand" (link 7

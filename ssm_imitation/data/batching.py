@@ -1,0 +1,51 @@
+"""Episodes to padded tensors with targets: what training and offline evaluation feed an encoder.
+
+A batch of episodes of different lengths is padded to the longest, with a mask of the steps that
+have a target: the target of step t is the leader's angles and torques at t + horizon, so the last
+`horizon` steps of each episode have none. Padding sits after an episode's end only, and the
+encoders are causal, so it never changes an output on a valid step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDictBase
+
+from ssm_imitation.keys import ACTION_SIGNALS, LEADER, OBSERVATION, signal_key
+
+
+def leader_target(episode: TensorDictBase) -> torch.Tensor:
+    """[T, 16] the leader's signals that ACTION stands for (angles rad, then torques N*m)."""
+    return torch.cat([episode[signal_key(LEADER, s)] for s in ACTION_SIGNALS], dim=-1)
+
+
+@dataclass
+class EpisodeBatch:
+    """Episodes padded to the longest: obs/target [B, T, 16], is_init [B, T, 1], mask [B, T]."""
+
+    obs: torch.Tensor
+    is_init: torch.Tensor
+    target: torch.Tensor  # physical units; target[:, t] is the leader at t + horizon
+    mask: torch.Tensor  # True where step t has a target (t < T_i - horizon)
+    lengths: list[int]  # T_i, model steps
+
+
+def make_batch(episodes: list[TensorDictBase], horizon: int) -> EpisodeBatch:
+    """Pad `episodes` (each [T_i]) into one batch with targets `horizon` model steps ahead."""
+    if horizon < 1:
+        raise ValueError(f"train.horizon must be >= 1 model step, got {horizon}")
+    lengths = [int(ep.batch_size[0]) for ep in episodes]
+    b, t_max = len(episodes), max(lengths)
+    obs_dim = episodes[0][OBSERVATION].shape[-1]
+    obs = torch.zeros(b, t_max, obs_dim)
+    target = torch.zeros(b, t_max, leader_target(episodes[0]).shape[-1])
+    mask = torch.zeros(b, t_max, dtype=torch.bool)
+    for i, (ep, n) in enumerate(zip(episodes, lengths)):
+        obs[i, :n] = ep[OBSERVATION]
+        target[i, : n - horizon] = leader_target(ep)[horizon:]
+        mask[i, : n - horizon] = True
+    is_init = torch.zeros(b, t_max, 1, dtype=torch.bool)
+    is_init[:, 0] = True
+    return EpisodeBatch(obs, is_init, target, mask, lengths)
