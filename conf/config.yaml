@@ -1,6 +1,7 @@
 # Main config. `model` is chosen on the command line: python -m ssm_imitation +model=mamba
 defaults:
   - task: case_loading
+  - scene: varied
   - window: w20
   - a_init: learned
   - bilateral: default

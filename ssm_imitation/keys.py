@@ -33,6 +33,7 @@ LSTM_H = "recurrent_state_h"  # [num_layers, hidden]
 LSTM_C = "recurrent_state_c"  # [num_layers, hidden]
 TRANSFORMER_CONTEXT = "recurrent_state_context"  # [capacity, 16] last inputs, oldest first
 TRANSFORMER_FILL = "recurrent_state_fill"  # [1] int64, how many context rows are filled
+REPLAY_STEP = "recurrent_state_step"  # [1] int64, control periods since the episode start (calibration baselines)
 FEATURES = "features"  # an encoder's hidden features inside its own tensordict (LSTM output before the head)
 LPF_STATE = "recurrent_state_lpf"  # [16] low-pass filtered action of the previous step (evaluate.lpf_tau)
 

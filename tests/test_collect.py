@@ -6,6 +6,8 @@ object tasks is @pytest.mark.slow.
 
 from __future__ import annotations
 
+import dataclasses
+
 import functools
 import os
 import re
@@ -40,7 +42,8 @@ def test_plans_of_all_tasks_load():
         assert plan.duration_s < OmegaConf.load(conf_dir() / "task" / f"{task}.yaml").max_duration - 0.5
     assert sum(s.name == "up" for s in load_plan("up_down_repetitive").segments) == 5
     assert sum(s.name == "up" for s in load_plan("up_down_twice").segments) == 2
-    assert load_plan("case_loading").segments[5].realign == ("box", "case")
+    insert = load_plan("case_loading").segments[5]
+    assert insert.name == "insert" and insert.on_contact == "realign" and insert.step_m == pytest.approx(0.008)
 
 
 @pytest.mark.parametrize(
@@ -49,8 +52,10 @@ def test_plans_of_all_tasks_load():
         ({"segments": [{"name": "a", "duration_s": -1}]}, "duration_s must be a number > 0"),
         ({"segments": [{"name": "a", "duration_s": 1, "speed": 2}]}, "unknown keys ['speed']"),
         ({"segments": [{"name": "a", "duration_s": 1, "to": {"anchor": "cup", "offset_m": [0, 0]}}]}, "expected 3 numbers"),
-        ({"segments": [{"name": "a", "duration_s": 1, "on_contact": "realign", "realign": {"object": "box", "anchor": "case"}}]},
-         "needs a 'to' target"),
+        ({"segments": [{"name": "a", "duration_s": 1, "on_contact": "realign", "step_m": 0.01}]}, "needs a 'to' target"),
+        ({"segments": [{"name": "a", "duration_s": 1, "to": {"anchor": "case"}, "on_contact": "realign"}]},
+         "needs step_m > 0"),
+        ({"segments": [{"name": "a", "duration_s": 1, "step_m": 0.01}]}, "'step_m' given without on_contact: realign"),
         ({"segments": [{"name": "a", "duration_s": 1, "gripper": "open"}]}, "gripper is an angle"),
         ({"segments": [{"repeat": 0, "segments": []}]}, "repeat: N >= 1"),
         ({"rpy_deg": [0, 0], "segments": [{"name": "a", "duration_s": 1}]}, "rpy_deg: expected 3 numbers"),
@@ -76,7 +81,7 @@ def _operator_cfg():
     return compose([]).collect.operator
 
 
-def _operator(task: str, seed: int = 0, anchors=None):
+def _operator(task: str, seed: int = 0, anchors=None, touch=None):
     from ssm_imitation.teleop.session import SITE
     from ssm_imitation.robot.leader import AXIS_JOINTS, LeaderArm
     from ssm_imitation.robot.crane_x7 import INIT_ARM_QPOS, INIT_FINGER
@@ -88,7 +93,7 @@ def _operator(task: str, seed: int = 0, anchors=None):
     settings = OperatorSettings.from_cfg(_operator_cfg())
     axis_qpos = np.array([leader.model.joint(j).qposadr[0] for j in AXIS_JOINTS])
     op = Operator(load_plan(task), leader.model, np.random.default_rng(seed), settings=settings, site=SITE,
-                  axis_qpos=axis_qpos, q0=q0, anchors=anchors or {}, dt=leader.dt)
+                  axis_qpos=axis_qpos, q0=q0, anchors=anchors or {}, touch=touch, dt=leader.dt)
     return op, q0
 
 
@@ -111,6 +116,8 @@ def test_joint_reference_follows_the_cartesian_plan():
 
     op, _ = _operator("up_down_twice")
     for seg in load_plan("up_down_twice").segments[:4]:
+        while op.segment == "pause":  # a hesitation before the segment
+            op._start_move(op._t0 + (op._n - 1) * op.dt)
         assert op.segment == seg.name
         qpos = op._qpos.copy()
         for i in [*range(0, op._n, 20), op._n - 1]:
@@ -131,20 +138,35 @@ def test_same_seed_same_variation_other_seed_other():
     assert a._q.shape != c._q.shape or not np.allclose(a._q, c._q)
 
 
-def test_operator_backs_off_and_realigns_when_the_box_meets_the_case():
-    """Case loading: the leader stops during the descent into the case (contact), the box is seen
-    4 mm off the case centre in x: the operator yields, backs off upward, shifts by about -4 mm in x."""
+def test_operator_backs_off_and_realigns_away_from_the_wall_it_meets():
+    """Case loading: the leader stops during the descent into the case (contact) and the hand feels
+    the box on the case's -x end wall: the operator yields, backs off upward, shifts by step_m
+    toward +x and retries; met again on the same wall, it shifts by the same step again; met on
+    the opposite wall, by half; and after max_retries it pushes on."""
     box0 = np.array([0.26, 0.10, 0.0])
     case = np.array([0.26, -0.10, 0.005])
-    op, q0 = _operator("case_loading", anchors={"box": box0, "case": case})
-    op.see({"box": case + np.array([0.004, 0.0, 0.04])})
-    _, names = _follow(op, q0, 20.0, stuck_in="insert")
-    assert "back_off" in names and names.index("pause") < names.index("back_off")
+    sides = [np.array([-1.0, 0.0]), np.array([-1.0, 0.0]), np.array([1.0, 0.0])]
+    felt = iter(sides + [np.array([1.0, 0.0])] * 10)
+    op, q0 = _operator("case_loading", anchors={"box": box0, "case": case}, touch=lambda: (next(felt), False))
+    op.s = dataclasses.replace(op.s, backoff_m=0.005)  # the stuck leader climbs by each back-off: stay in reach
+    _, names = _follow(op, q0, 24.0, stuck_in="insert")
+    assert "back_off" in names and names.index("pause") < names.index("back_off") < names.index("shift")
     realigns = [e for e in op.events if e.kind == "realign"]
     assert realigns and realigns[0].segment == "insert"
-    dx, dy = realigns[0].shift_m
-    assert -0.0075 < dx < -0.0005 and abs(dy) < 0.004
+    dx = [e.shift_m[0] for e in realigns[:3]]
+    assert 0.006 < dx[0] < 0.010 and 0.006 < dx[1] < 0.010 and -0.006 < dx[2] < -0.002, dx
+    assert all(abs(e.shift_m[1]) < 0.004 for e in realigns)
     assert len(realigns) == op.s.max_retries  # stuck for good: it gives up correcting and pushes on
+
+
+def test_landing_on_the_floor_ends_the_descent():
+    """The same descent, but the hand feels the box resting on the case floor: a touch-down, the
+    plan goes on (release) without any correction."""
+    op, q0 = _operator("case_loading", anchors={"box": np.array([0.26, 0.10, 0.0]),
+                                               "case": np.array([0.26, -0.10, 0.005])},
+                       touch=lambda: (np.zeros(2), True))
+    _, names = _follow(op, q0, 14.0, stuck_in="insert")
+    assert [e.kind for e in op.events] == ["touchdown"] and "release" in names and "back_off" not in names
 
 
 # ---- the collector ------------------------------------------------------------------------

@@ -11,11 +11,11 @@ import torch
 from omegaconf import OmegaConf
 
 from ssm_imitation.config import compose, conf_dir
-from ssm_imitation.models import LSTM, Mamba, Transformer
+from ssm_imitation.models import LSTM, Mamba, Replay, Transformer
 
 GROUPS = sorted(d.name for d in conf_dir().iterdir() if d.is_dir() and d.name not in ("hydra", "experiment"))
 OPTIONS = [(g, p.stem) for g in GROUPS for p in sorted((conf_dir() / g).glob("*.yaml"))]
-MODELS = {"mamba": Mamba, "lstm": LSTM, "transformer": Transformer}
+MODELS = {"mamba": Mamba, "lstm": LSTM, "transformer": Transformer, "replay": Replay, "replay_mean": Replay}
 
 
 def test_model_options_are_the_encoders():

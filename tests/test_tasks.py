@@ -137,7 +137,7 @@ def test_drop_is_free_flight_after_a_touch():
 
 # ----- the envs' detectors on simulated states ---------------------------------------------------
 def test_cup_placed_upright_in_square_succeeds(cup_env):
-    centre = cup_env.anchors()["target"] + np.array([0.03, -0.04, 0.045])  # off-centre, inside the square
+    centre = cup_env.target_pos + np.array([0.03, -0.04, 0.045])  # off-centre, inside the square
     put(cup_env, centre)
     assert cup_env.outcome().success
     assert cup_env.outcome().failure_kind is None
@@ -146,7 +146,7 @@ def test_cup_placed_upright_in_square_succeeds(cup_env):
 
 
 def test_cup_tipped_or_outside_is_rejected(cup_env):
-    target = cup_env.anchors()["target"]
+    target = cup_env.target_pos
     put(cup_env, target + [0.0, 0.0, 0.035], quat=quat_about_x(np.pi / 2))  # lying on its side
     assert not cup_env.outcome().success
     assert cup_env.outcome().failure_kind == "tipped"
@@ -162,7 +162,7 @@ def test_cup_tipped_or_outside_is_rejected(cup_env):
 
 
 def test_cup_still_held_is_rejected(cup_env):
-    centre = cup_env.anchors()["target"] + np.array([0.0, 0.0, 0.045])
+    centre = cup_env.target_pos + np.array([0.0, 0.0, 0.045])
     grasp(cup_env, centre, SIDE_GRASP, centre, fingers=0.55)  # pads ~4 mm into the walls
     state = cup_env.object_state()
     assert state.in_target and state.touching_gripper
@@ -175,13 +175,13 @@ def test_cup_still_held_is_rejected(cup_env):
 
 
 def test_box_in_case_succeeds(case_env):
-    put(case_env, case_env.anchors()["case"] + np.array([0.004, -0.008, 0.04]))
+    put(case_env, case_env.case_floor_top + np.array([0.004, -0.008, 0.04]))
     assert case_env.outcome().success
     assert case_env.outcome().failure_kind is None
 
 
 def test_box_outside_tipped_or_on_rim_is_rejected(case_env):
-    floor = case_env.anchors()["case"]
+    floor = case_env.case_floor_top
     put(case_env, floor + [0.0, 0.09, 0.035])  # beside the case, on the table (floor top is 5 mm up)
     assert not case_env.outcome().success
     case_env.history.moved = True
@@ -196,7 +196,7 @@ def test_box_outside_tipped_or_on_rim_is_rejected(case_env):
 
 
 def test_box_still_held_is_rejected(case_env):
-    centre = case_env.anchors()["case"] + np.array([0.0, 0.0, 0.04])
+    centre = case_env.case_floor_top + np.array([0.0, 0.0, 0.04])
     grasp(case_env, centre, TOP_GRASP, centre + [0.0, 0.0, 0.025], fingers=0.2)  # pinched across 3 cm
     assert case_env.object_state().touching_gripper
     assert not case_env.outcome().success
@@ -206,7 +206,7 @@ def test_box_still_held_is_rejected(case_env):
 def test_drop_detected_while_stepping(cup_env):
     cup_env.reset(seed=1)
     hold = np.concatenate([cup_env.signals()[("follower", "pos")], np.zeros(8)])
-    put(cup_env, cup_env.anchors()["target"] + [0.0, 0.0, 0.2])  # 15 cm up, free
+    put(cup_env, cup_env.target_pos + [0.0, 0.0, 0.2])  # 15 cm up, free
     cup_env.history.touched = True  # as if it had just left the fingers
     for _ in range(3):
         cup_env.step(hold)
@@ -255,7 +255,7 @@ def test_scripted_box_loading(case_env, drop):
     case_env.reset(seed=4)
     grip, up = np.array([0.0, 0.0, 0.065]), np.array([0.0, 0.0, 0.1])  # grip site 1.5 cm under the top
     box = case_env.object_poses()["box"][:3] - [0.0, 0.0, 0.04]
-    dst = case_env.anchors()["case"] + ([0.0, 0.1, 0.0] if drop else 0.0)
+    dst = case_env.case_floor_top + ([0.0, 0.1, 0.0] if drop else 0.0)
     points = [box + grip + up, box + grip, box + grip + up, dst + grip + up, dst + grip + [0.0, 0.0, 0.008]]
     q = _arm_targets(case_env, points, TOP_GRASP)
     segments = [(q[0], 1.0, 1.0), (q[1], 1.0, 0.8), (q[1], 0.0, 0.5), (q[2], 0.0, 1.0), (q[3], 0.0, 1.5)]

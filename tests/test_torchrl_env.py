@@ -57,7 +57,7 @@ def test_observation_is_the_follower_signals(cup):
 def test_success_terminates_with_reward(cup):
     td = cup.reset()
     env = cup.task_env
-    target = env.anchors()["target"] + np.array([0.0, 0.0, 0.045])
+    target = env.target_pos + np.array([0.0, 0.0, 0.045])  # this trial's target (the scene moves it)
     env.sim.data.set_joint_qpos(env.item.joints[0], np.concatenate([target, [1.0, 0.0, 0.0, 0.0]]))
     td[keys.ACTION] = torch.cat([_hold(td)[:7], torch.tensor([1.05]), torch.zeros(8)])  # open the hand
     out = None

@@ -25,16 +25,23 @@ operator:
   grip_moment: [2.2, 2.8]  # N*m, per-trial range of the squeeze on the gripper (both fingers' friction, 0.8 each, plus the grip)
   grip_close_deg: -5.0     # deg, gripper reference while squeezing (below any contact angle)
   ik_dt: 0.2               # s, sampling of the Cartesian path for IK (splined to 2 ms)
-  variation:               # per trial
-    time_scale: 0.05       # +- fraction of all durations
-    segment_time: 0.05     # +- fraction of each segment's duration
-    path_scale: 1.0        # multiplier on the plans' jitter_m (per-target offset bound, m)
+  variation:               # per trial, as a person repeating a task varies
+    time_cv: 0.15          # coefficient of variation of the trial's timing factor (log-normal): a person's
+                           #   movement time on a repeated reach varies by 10-20 %
+    segment_cv: 0.10       # coefficient of variation of each segment's duration, on top
+    profile_skew: 0.3      # +- warp of the minimum-jerk speed profile (peak speed earlier / later)
+    path_bow_m: 0.015      # m, bound of the sideways bow of the hand's path in the middle of a 20 cm reach (less on shorter reaches)
+    path_scale: 1.0        # multiplier on the plans' jitter_m (per-target offset bound, m; it also moves the grasp point)
+    pause_prob: 0.25       # chance of a hesitation before each segment
+    pause_s: [0.2, 0.5]    # s, length of a hesitation or of the pause after yielding (uniform)
+    perturbation:          # brief pushes on the hand that the person corrects (demonstrations with recoveries)
+      rate_hz: 0.0         # expected pushes per second of free-space motion; 0 = off
+      torque_nm: [0.6, 1.0, 0.6, 0.6, 0.2, 0.2, 0.2, 0.0]  # N*m, peak push per axis
+      duration_s: 0.15     # s
   contact:                 # yielding to the felt contact
-    deviation_m: 0.008     # m, site deviation from the reference felt as an obstacle
-    dwell_s: 0.04          # s, how long it must last
-    pause_s: [0.2, 0.5]    # s, pause after yielding (uniform)
-    backoff_m: 0.02        # m, upward back-off before a realigned retry
+    deviation_m: 0.005     # m, site deviation from the reference felt as an obstacle
+    dwell_s: 0.03          # s, how long it must last
+    backoff_m: 0.03        # m, upward back-off before a realigned shift
     backoff_s: 0.6         # s, duration of the back-off
-    max_retries: 3         # corrections per segment, then the operator pushes on
-    realign_noise_m: 0.001 # m, std of the visual error of the realignment
-    max_shift_m: 0.01      # m, largest horizontal correction per retry
+    max_retries: 6         # corrections per segment, then the operator pushes on
+    realign_noise_m: 0.001 # m, std of the person's error in a realignment shift

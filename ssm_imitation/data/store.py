@@ -367,8 +367,9 @@ def load_demos(folder, expect: Mapping | None = None) -> Demos:
                            f"this code reads {SCHEMA_VERSION}")
     for dotted in (*REQUIRED_META, "n_steps", "objects", "episodes", "split", "files"):
         _get(meta, dotted)
-    if expect:  # may hold DictConfig subtrees, e.g. {"task": cfg.task}
-        check_expected(meta, OmegaConf.to_container(OmegaConf.create(dict(expect)), resolve=True))
+    if expect:  # may hold DictConfig subtrees, e.g. {"task": cfg.task}, resolved against their own root
+        check_expected(meta, {k: OmegaConf.to_container(v, resolve=True) if OmegaConf.is_config(v) else v
+                              for k, v in expect.items()})
     data = folder / DATA_DIR
     for rel, rec in meta["files"].items():
         path = data / rel

@@ -23,11 +23,11 @@ from robosuite.models.arenas import TableArena
 from robosuite.models.tasks import ManipulationTask
 from robosuite.utils.mjcf_utils import array_to_string
 from robosuite.utils.observables import Observable, sensor
-from robosuite.utils.placement_samplers import UniformRandomSampler
 
 from ssm_imitation import keys
 from ssm_imitation.config import episode_steps
 from ssm_imitation.envs import detect
+from ssm_imitation.envs.scene import Scene, sample_scene, scene_ranges
 from ssm_imitation.robot.crane_x7 import TABLE_HEIGHT as TABLE_TOP_Z  # world height of the table top (m)
 
 TABLE_FULL_SIZE = (0.8, 0.8, 0.05)  # table (x, y, thickness) (m)
@@ -35,6 +35,12 @@ BASE_FROM_BACK_EDGE = 0.06  # robot base centre from the table's back edge (m)
 TRACK_PERIOD = 0.01  # contact bookkeeping period (s), the same at every control period
 RESTING_TOLERANCE = 0.02  # |centre height - upright resting height| of an object at rest (m)
 BELOW_TABLE = 0.02  # object centre this far under the table top: it fell off (m)
+DROP_HEIGHT = 0.0005  # an object starts this far above its support: no initial penetration (m)
+# Fixture parts the item can meet, and the side of the target each faces (unit vector in the table
+# plane, world x forward, y left; [0, 0] = the floor the item lands on). The operator feels which.
+FIXTURE_SIDES = {"floor": (0.0, 0.0), "wall_front": (1.0, 0.0), "wall_back": (-1.0, 0.0), "wall_left": (0.0, 1.0),
+                 "wall_right": (0.0, -1.0), "rim_front": (1.0, 0.0), "rim_back": (-1.0, 0.0), "rim_left": (0.0, 1.0),
+                 "rim_right": (0.0, -1.0)}
 
 
 @dataclass(frozen=True)
@@ -76,7 +82,7 @@ class TaskEnv(ManipulationEnv):
     """
 
     task_name: str = ""
-    required_keys: tuple[str, ...] = ("control_period", "max_duration", "placement_noise")
+    required_keys: tuple[str, ...] = ("control_period", "max_duration", "scene")
 
     def __init__(
         self,
@@ -107,11 +113,12 @@ class TaskEnv(ManipulationEnv):
             raise ValueError(
                 f"control_period ({self.control_period} s) and max_duration ({self.max_duration} s) must be > 0"
             )
-        self.placement_noise = float(task["placement_noise"])
+        self.scene_ranges = scene_ranges(task["scene"])  # checked now: a clear error before the model is built
+        self.scene: Scene | None = None  # this trial's draw (set at reset)
         self.base_pos = np.array([-TABLE_FULL_SIZE[0] / 2 + BASE_FROM_BACK_EDGE, 0.0, TABLE_TOP_Z])
         self.item = None  # the task's free object (MujocoXMLObject), None for the motion-only tasks
         self.item_name = None
-        self.placement_initializer = None
+        self.fixture = None  # the target the item goes into or onto (MujocoXMLObject), moved per trial; None: none
         self.history = detect.TrialHistory()
         super().__init__(
             robots=robots,
@@ -147,22 +154,9 @@ class TaskEnv(ManipulationEnv):
         arena.set_origin([0, 0, 0])
         objects = self._load_objects()
         if self.item is not None:
-            home = self.world(self.task_cfg["object_pos"])
+            self.item_home = self.world(self.task_cfg["object_pos"])  # nominal centre of the underside (m)
             self.item_bottom = self.item.bottom_offset  # [3] body origin -> underside (m), from the MJCF
-            self.item.get_obj().set("pos", array_to_string(home - self.item_bottom))
-            half = self.placement_noise / np.sqrt(2.0)  # a square of half-side e/sqrt(2): error <= e
-            self.placement_initializer = UniformRandomSampler(
-                name="ObjectSampler",
-                mujoco_objects=self.item,
-                x_range=[-half, half],
-                y_range=[-half, half],
-                rotation=0.0,
-                ensure_object_boundary_in_range=False,
-                ensure_valid_placement=True,
-                reference_pos=home,
-                z_offset=0.0005,  # 0.5 mm drop, no initial penetration
-                rng=self.rng,
-            )
+            self.item.get_obj().set("pos", array_to_string(self.item_home - self.item_bottom))
         self.model = ManipulationTask(
             mujoco_arena=arena, mujoco_robots=[self.robots[0].robot_model], mujoco_objects=objects
         )
@@ -173,9 +167,29 @@ class TaskEnv(ManipulationEnv):
         gripper = self.robots[0].gripper["right"]
         self._gripper_geoms = frozenset(m.geom_name2id(g) for g in gripper.contact_geoms)
         self._finger_qpos = m.get_joint_qpos_addr(gripper.joints[0])
+        # robosuite calls this at every reset; the nominal values the scene scales and moves are read
+        # once per compiled model (the scene changes the model in place)
+        nominal = getattr(self, "_nominal_of", None) is not m
+        self._nominal_of = m
         if self.item is not None:
             self._item_qpos = m.get_joint_qpos_addr(self.item.joints[0])
             self._item_geoms = frozenset(m.geom_name2id(g) for g in self.item.contact_geoms)
+            if nominal:
+                body = m.body_name2id(self.item.root_body)
+                geoms = sorted(self._item_geoms)
+                self._item_physics = (body, geoms, float(m.body_mass[body]), m.body_inertia[body].copy(),
+                                      m.geom_friction[geoms, 0].copy())
+        self._fixture_body = None
+        self._fixture_parts: dict[int, np.ndarray] = {}  # geom id -> side it faces (unit [x, y], 0 = floor)
+        if self.fixture is not None:
+            self._fixture_body = m.body_name2id(self.fixture.root_body)
+            if nominal:
+                self._fixture_home = m.body_pos[self._fixture_body].copy()  # nominal origin (m, world)
+            prefix = self.fixture.naming_prefix
+            for name in self.fixture.contact_geoms:
+                part = name.removeprefix(prefix)
+                if part in FIXTURE_SIDES:
+                    self._fixture_parts[m.geom_name2id(name)] = np.asarray(FIXTURE_SIDES[part], float)
 
     def _setup_observables(self):
         observables = super()._setup_observables()
@@ -205,11 +219,9 @@ class TaskEnv(ManipulationEnv):
 
     # ----- reset and step --------------------------------------------------------------------
     def set_seed(self, seed: int | None) -> None:
-        """Reseed the env's generator (object placement of the following resets)."""
+        """Reseed the env's generator (the scene of the following resets)."""
         self.seed = seed
         self.rng = np.random.default_rng(seed)
-        if self.placement_initializer is not None:
-            self.placement_initializer.rng = self.rng
 
     def reset(self, seed: int | None = None):
         """Start a trial; `seed` reseeds the env's generator first (same seed, same placement)."""
@@ -219,13 +231,33 @@ class TaskEnv(ManipulationEnv):
 
     def _reset_internal(self):
         super()._reset_internal()
+        self.scene = sample_scene(self.scene_ranges, self.rng)
+        self._apply_scene(self.scene)
         if self.item is not None:
-            for pos, quat, obj in self.placement_initializer.sample().values():
-                self.sim.data.set_joint_qpos(obj.joints[0], np.concatenate([pos, quat]))
             self._item_start = self.sim.data.qpos[self._item_qpos[0] : self._item_qpos[0] + 3].copy()
         self.robots[0].composite_controller.sync()  # signals valid at t = 0 (sync runs mj_forward)
         self.history = detect.TrialHistory()
         self._substep = 0
+
+    def _apply_scene(self, scene: Scene) -> None:
+        """Place the target and the item and set the item's mass and friction for this trial."""
+        m = self.sim.model
+        if self._fixture_body is not None:
+            m.body_pos[self._fixture_body] = self._fixture_home + np.array([*scene.target_offset, scene.target_height])
+        if self.item is not None:
+            body, geoms, mass, inertia, friction = self._item_physics
+            m.body_mass[body] = mass * scene.mass_scale
+            m.body_inertia[body] = inertia * scene.mass_scale
+            m.geom_friction[geoms, 0] = friction * scene.friction_scale
+            ox, oy = scene.object_offset
+            pos = self.item_home + np.array([ox, oy, DROP_HEIGHT]) - self.item_bottom
+            self.sim.data.set_joint_qpos(self.item.joints[0], np.concatenate([pos, [1.0, 0.0, 0.0, 0.0]]))
+        self.sim.forward()
+
+    @property
+    def target_origin(self) -> np.ndarray | None:
+        """This trial's origin of the target fixture (m, world): nominal + offset + pad height."""
+        return None if self._fixture_body is None else self.sim.model.body_pos[self._fixture_body].copy()
 
     def substeps(self, k: int) -> int:
         """MuJoCo substeps run at control step k: round((k+1) P/dt) - round(k P/dt), halves rounded up."""
@@ -297,10 +329,11 @@ class TaskEnv(ManipulationEnv):
         """Nominal world points (m) the operator aims at (no placement noise)."""
         return {}
 
-    def _item_contacts(self) -> tuple[bool, bool]:
-        """(touching the gripper, touching anything else) for the item, from the current contacts."""
+    def _item_contacts(self) -> tuple[bool, bool, list[int]]:
+        """(touching the gripper, touching anything else, the fixture geoms touched) for the item."""
         touching = supported = False
-        item, grip = self._item_geoms, self._gripper_geoms
+        parts = []
+        item, grip, fixture = self._item_geoms, self._gripper_geoms, self._fixture_parts
         for g1, g2 in self.sim.data.contact.geom.tolist():  # a few to a few tens of pairs
             other = g2 if g1 in item else g1 if g2 in item else None
             if other is not None:
@@ -308,13 +341,34 @@ class TaskEnv(ManipulationEnv):
                     touching = True
                 else:
                     supported = True
-        return touching, supported
+                    if other in fixture:
+                        parts.append(other)
+        return touching, supported, parts
+
+    def touch(self) -> tuple[np.ndarray, bool]:
+        """What the hand holding the item feels of the target fixture now: the sum of the unit sides
+        ([x, y], world) of the walls or rims the item touches (zero: none), and whether it rests on
+        the fixture's floor. The operator's cue (teleop.operator); the follower's torques show the
+        same contact (README, "What the operator knows")."""
+        if self.item is None:
+            return np.zeros(2), False
+        sides = [self._fixture_parts[g] for g in self._item_contacts()[2]]
+        walls = [v for v in sides if v.any()]
+        return (np.sum(walls, axis=0) if walls else np.zeros(2)), len(walls) < len(sides)
 
     def _track(self) -> None:
-        """Trial bookkeeping every TRACK_PERIOD (gripper touch, free flight, displacement)."""
-        touching, supported = self._item_contacts()
-        moved = float(np.linalg.norm(self.item_pose()[:3] - self._item_start))
-        self.history.update(self._substep * self.model_timestep, touching, supported, moved)
+        """Trial bookkeeping every TRACK_PERIOD (contacts, free flight, displacement, phases)."""
+        touching, supported, parts = self._item_contacts()
+        pose = self.item_pose()
+        kinds = {"side" if self._fixture_parts[g].any() else "floor" for g in parts}
+        self.history.update(self._substep * self.model_timestep, touching, supported,
+                            float(np.linalg.norm(pose[:3] - self._item_start)), rise=float(pose[2] - self._item_start[2]),
+                            over_target=self._over_target(pose[:3]), in_target=self._in_target(pose[:3]),
+                            fixture=tuple(kinds))
+
+    def _over_target(self, pos: np.ndarray) -> bool:
+        """Whether an object centre at `pos` (m, world) is above the task's target footprint."""
+        raise NotImplementedError
 
     def _in_target(self, pos: np.ndarray) -> bool:
         """Whether an object centre at `pos` (m, world) rests in the task's target."""
@@ -323,7 +377,7 @@ class TaskEnv(ManipulationEnv):
     def object_state(self) -> detect.ObjectState:
         """The item's state for the detectors, from the current simulation state."""
         pose = self.item_pose()
-        touching, _ = self._item_contacts()
+        touching = self._item_contacts()[0]
         return detect.ObjectState(
             pos=pose[:3],
             quat=pose[3:],

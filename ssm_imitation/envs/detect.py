@@ -6,11 +6,16 @@ inputs from the simulation; these functions hold the rules, so a test can check 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 SATURATION_SHARE = 0.1  # share of control periods at a torque limit that makes saturation the failure kind
+LIFT_HEIGHT = 0.02  # object centre this far above its start: lifted (m)
+# How far an object task got, in order: the gripper touched the object; the object left its support
+# in the hand; it rose LIFT_HEIGHT; it was carried over the target; it rested in the target; it was
+# released there (the trial's success).
+PHASES = ("reached", "grasped", "lifted", "carried", "placed", "released")
 DROP_AIRBORNE_TIME = 0.08  # free flight after a gripper touch that counts as a drop (s): a 3 cm fall
 MOVED_DISTANCE = 0.02  # displacement from the initial place that counts as "moved" (m)
 
@@ -60,11 +65,24 @@ class TrialHistory:
         return self.saturated and self.saturated_periods >= SATURATION_SHARE * max(self.periods, 1)
     touched: bool = False  # the gripper has touched the object
     airborne_since: float | None = None  # time (s) the object lost all contacts after a touch
+    phase_times: dict = field(default_factory=dict)  # phase (PHASES, but "released") -> first time (s)
+    events: list = field(default_factory=list)  # contact events: (t s, "gripper" | "fixture_side" | "fixture_floor")
+    contacts_now: set = field(default_factory=set, repr=False)  # the kinds of the last sample
 
-    def update(self, t: float, touching_gripper: bool, supported: bool, displacement: float) -> None:
-        """Record one sample at time `t` (s): contacts with the gripper / anything else, and the
-        distance (m) of the object from where the trial placed it. Releasing an object just above
-        its support is not a drop: it lands before DROP_AIRBORNE_TIME."""
+    def update(self, t: float, touching_gripper: bool, supported: bool, displacement: float, *, rise: float = 0.0,
+               over_target: bool = False, in_target: bool = False, fixture: tuple = ()) -> None:
+        """Record one sample at time `t` (s): contacts with the gripper / anything else, the distance
+        (m) of the object from where the trial placed it, its rise above its start height (m), whether
+        it is over / resting in the target, and the fixture parts it touches ("side", "floor").
+        Releasing an object just above its support is not a drop: it lands before DROP_AIRBORNE_TIME."""
+        self._event(t, "gripper", touching_gripper)
+        for part in ("side", "floor"):
+            self._event(t, f"fixture_{part}", part in fixture)
+        self._phase(t, "reached", touching_gripper)
+        self._phase(t, "grasped", touching_gripper and not supported)
+        self._phase(t, "lifted", "grasped" in self.phase_times and rise >= LIFT_HEIGHT)
+        self._phase(t, "carried", "lifted" in self.phase_times and over_target)
+        self._phase(t, "placed", "grasped" in self.phase_times and in_target)
         self.touched |= touching_gripper
         if touching_gripper or supported or not self.touched:
             self.airborne_since = None
@@ -73,6 +91,23 @@ class TrialHistory:
         elif t - self.airborne_since >= DROP_AIRBORNE_TIME:
             self.dropped = True
         self.moved |= displacement > MOVED_DISTANCE
+
+    def _phase(self, t: float, name: str, reached: bool) -> None:
+        if reached and name not in self.phase_times:
+            self.phase_times[name] = round(t, 6)
+
+    def _event(self, t: float, kind: str, now: bool) -> None:
+        """A contact event when a contact of `kind` starts (it was not there at the last sample)."""
+        if now and kind not in self.contacts_now:
+            self.events.append((round(t, 6), kind))
+        (self.contacts_now.add if now else self.contacts_now.discard)(kind)
+
+    def phase_reached(self, success: bool) -> str | None:
+        """The furthest phase of PHASES the trial reached (None: the gripper never touched the object)."""
+        if success:
+            return PHASES[-1]
+        reached = [p for p in PHASES[:-1] if p in self.phase_times]
+        return reached[-1] if reached else None
 
 
 def released(state: ObjectState) -> bool:

@@ -43,40 +43,61 @@ class UpDownTwice(TaskEnv):
 class CupPlacing(TaskEnv):
     """Grasp the empty cup (7 cm x 9 cm) and place it upright in the 12 cm target square.
 
-    Success: the cup's centre over the square and the cup resting on the table, tilt at most
+    The square is a flat visual marker (`task.scene.target: square`, the fixed scene) or a tray with a
+    3 cm rim the cup meets on contact (`tray`, the varied scene), moved and lifted per trial.
+    Success: the cup's centre over the square and the cup resting on its surface, tilt at most
     task.tilt_limit, released (no gripper contact, finger A >= task.release_angle).
     """
 
     task_name = "cup_placing"
     required_keys = (*OBJECT_KEYS, "target_pos")
+    TARGETS = {"square": ("target.xml", "visual"), "tray": ("tray.xml", "all")}
 
     def _load_objects(self):
+        kind = self.task_cfg["scene"].get("target", "square")
+        if kind not in self.TARGETS:
+            raise ValueError(f"scene.target must be one of {sorted(self.TARGETS)}, got {kind!r}")
+        filename, obj_type = self.TARGETS[kind]
         self.item_name = "cup"
         self.item = _free_object(self.task_name, "cup.xml", "cup")
-        self.target = _fixture(
-            self.task_name, "target.xml", "target", self.world(self.task_cfg["target_pos"]), obj_type="visual"
-        )
+        self.target = _fixture(self.task_name, filename, "target", self.world(self.task_cfg["target_pos"]),
+                               obj_type=obj_type)
+        self.fixture = self.target if kind == "tray" else None
         return [self.item, self.target]
 
     def _setup_references(self):
         super()._setup_references()
-        square = self.sim.model.geom_name2id(self.target.naming_prefix + "square")
-        self.target_half_side = float(self.sim.model.geom_size[square][0])  # (m)
-        self.target_pos = self.world(self.task_cfg["target_pos"])  # centre of the square on the table (m)
+        m, p = self.sim.model, self.target.naming_prefix
+        surface = m.geom_name2id(p + ("floor" if self.fixture is not None else "square"))
+        self.target_half_side = float(m.geom_size[surface][0]) - (0.005 if self.fixture is not None else 0.0)  # (m)
+        self._surface = float(m.geom_pos[surface][2] + m.geom_size[surface][2])  # its top above the origin (m)
+        self._nominal_target = self.world(self.task_cfg["target_pos"])  # centre of the square on the table (m)
+
+    @property
+    def target_pos(self) -> np.ndarray:
+        """Centre of this trial's target surface (m, world)."""
+        origin = self.target_origin if self.fixture is not None else self._nominal_target
+        return origin + np.array([0.0, 0.0, self._surface if self.fixture is not None else 0.0])
 
     def _in_target(self, pos):
         centre = self.target_pos - self.item_bottom  # upright resting centre
         return inside_box(pos, centre, [self.target_half_side, self.target_half_side, RESTING_TOLERANCE])
 
+    def _over_target(self, pos):
+        return inside_box(pos[:2], self.target_pos[:2], [self.target_half_side] * 2)
+
     def anchors(self):
-        return {"cup": self.world(self.task_cfg["object_pos"]), "target": self.target_pos.copy()}
+        """Nominal places (m, world): the cup's underside, the target surface's centre."""
+        surface = self._surface if self.fixture is not None else 0.0
+        return {"cup": self.item_home.copy(), "target": self._nominal_target + np.array([0.0, 0.0, surface])}
 
 
 class CaseLoading(TaskEnv):
     """Grasp the paper box (21 x 3 x 8 cm) and stand it in the case (22 cm inside, 1 cm clearance).
 
-    Success: the box's centre inside the case's inner footprint and the box resting on the case
-    floor (not on the rim), tilt at most task.tilt_limit, released.
+    The case is moved along its length and lifted per trial (task.scene). Success: the box's centre
+    inside the case's inner footprint and the box resting on the case floor (not on the rim), tilt
+    at most task.tilt_limit, released.
     """
 
     task_name = "case_loading"
@@ -86,22 +107,31 @@ class CaseLoading(TaskEnv):
         self.item_name = "box"
         self.item = _free_object(self.task_name, "box.xml", "box")
         self.case = _fixture(self.task_name, "case.xml", "case", self.world(self.task_cfg["case_pos"]))
+        self.fixture = self.case
         return [self.item, self.case]
 
     def _setup_references(self):
         super()._setup_references()
         m, p = self.sim.model, self.case.naming_prefix
         floor, side, end = (m.geom_name2id(p + g) for g in ("floor", "wall_left", "wall_front"))
-        origin = self.world(self.task_cfg["case_pos"])
-        # inner cavity from the compiled geoms: floor top, inner half-length (x), inner half-width (y) (m)
-        self.case_floor_top = origin + np.array([0.0, 0.0, m.geom_pos[floor][2] + m.geom_size[floor][2]])
+        # inner cavity from the compiled geoms: floor top above the origin, inner half-length (x), half-width (y) (m)
+        self._floor_top = np.array([0.0, 0.0, m.geom_pos[floor][2] + m.geom_size[floor][2]])
         self.case_inner_half = np.array(
             [m.geom_pos[end][0] - m.geom_size[end][0], m.geom_pos[side][1] - m.geom_size[side][1]]
         )
+
+    @property
+    def case_floor_top(self) -> np.ndarray:
+        """Centre of this trial's inner floor surface (m, world)."""
+        return self.target_origin + self._floor_top
 
     def _in_target(self, pos):
         centre = self.case_floor_top - self.item_bottom  # upright resting centre on the floor
         return inside_box(pos, centre, [*self.case_inner_half, RESTING_TOLERANCE])
 
+    def _over_target(self, pos):
+        return inside_box(pos[:2], self.case_floor_top[:2], self.case_inner_half)
+
     def anchors(self):
-        return {"box": self.world(self.task_cfg["object_pos"]), "case": self.case_floor_top.copy()}
+        """Nominal places (m, world): the box's underside, the case's inner floor centre."""
+        return {"box": self.item_home.copy(), "case": self.world(self.task_cfg["case_pos"]) + self._floor_top}

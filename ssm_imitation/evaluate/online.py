@@ -32,12 +32,15 @@ from ssm_imitation.envs.factory import make_eval_env
 from ssm_imitation.evaluate import metrics as M
 from ssm_imitation.evaluate.online_report import (
     details_table,
+    plot_envelope,
     plot_reference_vs_follower,
     success_table,
     write_records,
     write_video,
 )
-from ssm_imitation.keys import ACTION, DONE, FOLLOWER, LEADER, N_AXES, NEXT, OBJECTS, POS
+from ssm_imitation.envs.detect import PHASES
+from ssm_imitation.evaluate.envelope import Envelope, channel_names
+from ssm_imitation.keys import ACTION, DONE, FOLLOWER, LEADER, N_AXES, NEXT, OBJECTS, OBSERVATION, POS
 from ssm_imitation.policy import execution_period, make_policy, policy_primers
 from ssm_imitation.seeding import derive_seed
 
@@ -84,6 +87,11 @@ class Trial:
     at_joint_limit: bool  # some arm joint came within JOINT_LIMIT_MARGIN of its range
     placement_mm: float | None  # object placement error at the start: distance (mm) on the table
                                 # from its nominal place (None without objects)
+    observation: np.ndarray  # [T, 16] what the policy saw at each step (follower angles rad, torques N*m)
+    phase: str | None  # the furthest task phase reached (envs.detect.PHASES; None: nothing touched / no objects)
+    phase_times: dict  # phase -> first time (s)
+    contacts: list  # contact events [(t s, kind)]: "gripper", "fixture_side" (a wall or rim), "fixture_floor"
+    scene: dict | None  # the trial's scene draw (envs.scene.Scene)
 
 
 def run_trials(env, subs: Sequence, policy: TensorDictModuleBase, seeds: list[int], first_index: int = 0,
@@ -119,6 +127,7 @@ def run_trials(env, subs: Sequence, policy: TensorDictModuleBase, seeds: list[in
         follower = d[NEXT, FOLLOWER, POS][:n].double().numpy()
         arm = follower[:, M.ARM]
         outcome = sub.outcome()
+        history = sub.history
         nominal = sub.anchors()
         offsets = [float(np.linalg.norm(d[OBJECTS, name][0, :2].double().numpy() - nominal[name][:2])) * 1e3
                    for name in sub.object_poses() if name in nominal]
@@ -126,7 +135,10 @@ def run_trials(env, subs: Sequence, policy: TensorDictModuleBase, seeds: list[in
             index=first_index + i, seed=int(s), reference=d[ACTION][:n].double().numpy(), follower=follower,
             success=outcome.success, failure_kind=outcome.failure_kind, saturated=bool(sub.saturated),
             at_joint_limit=bool(((arm < low + JOINT_LIMIT_MARGIN) | (arm > high - JOINT_LIMIT_MARGIN)).any()),
-            placement_mm=max(offsets) if offsets else None))
+            placement_mm=max(offsets) if offsets else None, observation=d[OBSERVATION][:n].double().numpy(),
+            phase=history.phase_reached(bool(outcome.success)) if sub.object_poses() else None,
+            phase_times={**history.phase_times, **({PHASES[-1]: round(n * sub.control_period, 6)} if outcome.success else {})},
+            contacts=[list(c) for c in history.events], scene=None if sub.scene is None else sub.scene.as_dict()))
     return trials
 
 
@@ -137,12 +149,17 @@ MIN_STEPS = 10  # smoothness and stop metrics need at least this many steps (the
 
 
 def trial_record(trial: Trial, dt: float, cutoff_hz: float, demos_pos: list[np.ndarray] | None,
-                 updown: M.UpDownAxis | None, n_cycles: int | None = None) -> dict:
+                 updown: M.UpDownAxis | None, n_cycles: int | None = None, envelope: Envelope | None = None) -> dict:
     """The per-trial metrics (plain JSON values); smoothness is None for a trial under MIN_STEPS."""
     ref_arm, fol_arm = trial.reference[:, M.ARM], trial.follower[:, M.ARM]
     long = len(trial.reference) >= MIN_STEPS
+    exit_ = envelope.first_exit(trial.observation) if envelope is not None else None
+    fixture = [t for t, kind in trial.contacts if kind == "fixture_side"]
     return {
         "trial": trial.index, "seed": trial.seed, "success": trial.success, "failure_kind": trial.failure_kind,
+        "phase": trial.phase, **{f"t_{p}": trial.phase_times.get(p) for p in PHASES},
+        "left_envelope_s": None if exit_ is None else exit_[0], "left_envelope_in": None if exit_ is None else exit_[1],
+        "wall_contacts": len(fixture), "first_wall_contact_s": fixture[0] if fixture else None,
         "placement_mm": trial.placement_mm, "saturated": trial.saturated, "at_joint_limit": trial.at_joint_limit,
         "steps": len(trial.reference), "duration_s": round(len(trial.reference) * dt, 6),
         "jerk_reference": M.mean_squared_jerk(ref_arm, dt) if long else None,
@@ -156,6 +173,15 @@ def trial_record(trial: Trial, dt: float, cutoff_hz: float, demos_pos: list[np.n
         "cycles": updown.cycles(trial.follower) if updown is not None else None,
         "stops_after_two": updown.stops_after(trial.follower, dt, n_cycles) if updown is not None and long else None,
     }
+
+
+def phase_tally(phases: list[str | None]) -> dict[str, int]:
+    """How many trials of an object task got how far: furthest phase -> count, every phase present
+    ("none": the gripper never touched the object)."""
+    tally = {"none": 0, **dict.fromkeys(PHASES, 0)}
+    for p in phases:
+        tally["none" if p is None else p] += 1
+    return tally
 
 
 def _mean(records: list[dict], key: str):
@@ -174,6 +200,16 @@ def summarize(records: list[dict], cutoff_hz: float) -> dict:
            "failures": M.failure_tally([r["failure_kind"] for r in records]), "hf_cutoff_hz": cutoff_hz}
     placements = [r["placement_mm"] for r in records if r["placement_mm"] is not None]
     out["placement_mm_max"] = max(placements) if placements else None
+    objects = any(r["placement_mm"] is not None for r in records)  # an object task
+    out["phases"] = phase_tally([r["phase"] for r in records]) if objects else {}
+    exits = [r for r in records if r["left_envelope_s"] is not None]
+    out["left_envelope"] = len(exits)
+    out["left_envelope_median_s"] = float(np.median([r["left_envelope_s"] for r in exits])) if exits else None
+    signals: dict[str, int] = {}
+    for r in exits:
+        signals[r["left_envelope_in"]] = signals.get(r["left_envelope_in"], 0) + 1
+    out["left_envelope_in"] = dict(sorted(signals.items(), key=lambda kv: -kv[1]))
+    out["wall_contacts"] = _mean(records, "wall_contacts")
     for key in ("saturated", "at_joint_limit", "jerk_reference", "jerk_follower", "hf_share_reference",
                 "hf_share_follower", "hf_rms_reference", "hf_rms_follower", "tracking_rms", "trajectory_rms",
                 "stops_after_two"):
@@ -201,6 +237,20 @@ def _demo_references(task_cfg: DictConfig, demos, cutoff_hz: float) -> tuple[lis
     pos = [e[(FOLLOWER, POS)].double().numpy() for e in eps]
     axis = M.UpDownAxis.from_demos(pos) if task_cfg.stop_after_cycles is not None else None
     return pos, axis, baseline
+
+
+def _envelope(demos, obs_signals: Sequence[str], period_s: float) -> Envelope | None:
+    """The band of the training demonstrations' observations, on the execution period's grid."""
+    if demos is None:
+        return None
+    demo_period = float(demos.meta["task"]["control_period"])
+    obs = []
+    for e in demos.episodes("train") or demos.episodes("all"):
+        x = e[OBSERVATION].double().numpy()
+        t = np.arange(len(x)) * demo_period
+        grid = np.arange(0.0, t[-1] + 1e-9, period_s)
+        obs.append(np.stack([np.interp(grid, t, x[:, c]) for c in range(x.shape[1])], axis=1))
+    return Envelope.from_demos(obs, period_s, channel_names(obs_signals))
 
 
 def _check_seeds_disjoint(seeds: list[int], demos) -> None:
@@ -262,7 +312,8 @@ def evaluate_online(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cf
     finally:
         env.close()
 
-    records = [trial_record(t, period, cutoff, demos_pos, updown, n_cycles) for t in trials]
+    envelope = _envelope(demos, obs_signals, period)
+    records = [trial_record(t, period, cutoff, demos_pos, updown, n_cycles, envelope) for t in trials]
     summary = {"task": str(task_cfg.name), "label": label, "control_period": period,
                "lpf_tau": ev.lpf_tau, "reference": str(bilateral_cfg.policy_reference), **summarize(records, cutoff),
                **baseline, "trial_wall_s": run_s / len(trials), "model_share": policy.seconds / run_s}
@@ -272,7 +323,10 @@ def evaluate_online(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cf
     row = {"label": summary["label"], "task": summary["task"],
            "successes": "-" if summary["successes"] is None else summary["successes"], "trials": summary["trials"]}
     atomic_write_text(out / "table.md", success_table([row]) + "\n" + details_table(summary))
-    plot_reference_vs_follower(out / "reference_vs_follower.png", _figure_traces(trials), period)
+    traces = _figure_traces(trials)
+    plot_reference_vs_follower(out / "reference_vs_follower.png", traces, period)
+    if envelope is not None:
+        plot_envelope(out / "envelope.png", envelope, {k: v["observation"] for k, v in traces.items()})
     if frames:
         write_video(out / "trial.mp4", frames, fps=1.0 / period)
     log.info("online %s: %s/%d successes, results in %s", task_cfg.name, row["successes"], len(trials), out)
@@ -287,5 +341,6 @@ def _figure_traces(trials: list[Trial]) -> dict:
     traces = {}
     for t in picks:
         verdict = {True: "success", False: f"failure ({t.failure_kind})", None: "no success criterion"}[t.success]
-        traces[f"trial {t.index}: {verdict}"] = {"reference": t.reference[:, :N_AXES], "follower": t.follower}
+        traces[f"trial {t.index}: {verdict}"] = {"reference": t.reference[:, :N_AXES], "follower": t.follower,
+                                                  "observation": t.observation}
     return traces

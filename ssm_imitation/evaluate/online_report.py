@@ -76,6 +76,13 @@ def details_table(summary: dict) -> str:
         lo, hi = summary["success_ci95"]
         rate = f"{summary['successes']}/{summary['trials']} (95% Wilson {lo:.2f}-{hi:.2f})"
     rows = [("success", rate), ("failures", ", ".join(f"{k} {summary['failures'][k]}" for k in FAILURE_KINDS))]
+    if summary.get("phases"):
+        rows.append(("furthest phase reached (trials)", ", ".join(f"{k} {v}" for k, v in summary["phases"].items() if v)))
+    if "left_envelope" in summary:
+        where = ", ".join(f"{k} {v}" for k, v in summary["left_envelope_in"].items()) or "-"
+        median = "-" if summary["left_envelope_median_s"] is None else f"{summary['left_envelope_median_s']:.1f} s"
+        rows.append(("trials that left the demonstrations' envelope (first signal)",
+                     f"{summary['left_envelope']}/{summary['trials']} ({where}); median time {median}"))
     for key, text in METRIC_LABELS.items():
         if summary.get(key) is not None:
             rows.append((text, _fmt(summary[key])))
@@ -97,6 +104,7 @@ METRIC_LABELS = {
     "tracking_rms": "tracking error, reference vs follower (rad RMS)",
     "trajectory_rms": "trajectory error vs nearest demonstration (rad RMS)",
     "stops_after_two": "share of trials that stop after two cycles",
+    "wall_contacts": "wall or rim contacts of the object per trial",
     "demo_jerk_reference": "demonstrations: mean squared jerk, leader (rad^2/s^6)",
     "demo_hf_share_reference": "demonstrations: variance share above cut-off, leader",
     "demo_hf_rms_reference": "demonstrations: vibration above cut-off, leader (rad RMS)",
@@ -147,6 +155,48 @@ def plot_reference_vs_follower(path: Path, traces: dict[str, dict], dt: float) -
         axes[0, col].set_title(title)
         axes[-1, col].set_xlabel("time (s)")
     axes[0, 0].legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=90)
+    plt.close(fig)
+    return path
+
+
+def plot_envelope(path: Path, envelope, traces: dict[str, np.ndarray], n_channels: int = 6) -> Path:
+    """PNG of trials' observations inside the training demonstrations' envelope (shaded), for the
+    channels the traces leave most, with the first exit of each trace marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not traces:
+        raise ValueError("plot_envelope: no traces")
+    scale = np.maximum(envelope.hi[0] - envelope.lo[0], 1e-9)
+
+    def excess(x):
+        lo, hi = envelope.band(len(x))
+        return (np.maximum(lo - x, x - hi).clip(min=0) / scale).max(axis=0)
+
+    worst = np.max([excess(x) for x in traces.values()], axis=0)
+    channels = sorted(np.argsort(-worst)[:n_channels])
+    fig, axes = plt.subplots(len(channels), 1, figsize=(9, 2.0 * len(channels)), sharex=True, squeeze=False)
+    t_max = max(len(x) for x in traces.values())
+    lo, hi = envelope.band(t_max)
+    t = np.arange(t_max) * envelope.dt
+    for ax, c in zip(axes[:, 0], channels):
+        ax.fill_between(t, lo[:, c], hi[:, c], color="0.85", label="training demonstrations")
+        for (title, x), colour in zip(traces.items(), plt.cm.tab10.colors):
+            tt = np.arange(len(x)) * envelope.dt
+            ax.plot(tt, x[:, c], color=colour, lw=1.0, label=title)
+            exit_ = envelope.first_exit(x)
+            if exit_ is not None and exit_[1] == envelope.names[c]:
+                ax.axvline(exit_[0], color=colour, ls=":", lw=1.0)
+        ax.set_ylabel(envelope.names[c], fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7, loc="best")
+    axes[-1, 0].set_xlabel("time (s); dotted: first step outside the envelope")
     fig.tight_layout()
     path = Path(path)
     with atomic_path(path) as tmp:

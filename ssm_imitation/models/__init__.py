@@ -1,8 +1,10 @@
-"""Motion encoders as TensorDict modules: `Mamba`, `LSTM`, `Transformer` (see `base.Encoder`)."""
+"""Motion encoders as TensorDict modules: `Mamba`, `LSTM`, `Transformer` (see `base.Encoder`), and the
+blind `Replay` calibration baselines with the same contract."""
 
 from ssm_imitation.models.base import Encoder
 from ssm_imitation.models.lstm import LSTM
 from ssm_imitation.models.mamba import Mamba
+from ssm_imitation.models.replay import Replay
 from ssm_imitation.models.transformer import Transformer
 
-__all__ = ["Encoder", "LSTM", "Mamba", "Transformer"]
+__all__ = ["Encoder", "LSTM", "Mamba", "Replay", "Transformer"]

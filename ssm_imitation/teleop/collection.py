@@ -20,8 +20,12 @@ REPORT_JSON = "collect_report.json"
 REQUIRED_SUCCESS = 0.95  # the scripted operator's success over all attempts (warned about below it)
 
 
-def collection_report(meta: dict) -> dict:
-    """Success over all attempts, failure kinds and corrections of a finished set (from meta.json)."""
+def collection_report(demos) -> dict:
+    """Success over all attempts, failure kinds, corrections and the set's statistics
+    (`teleop.statistics.demo_statistics`) of a finished set `demos` (a loaded `Demos`)."""
+    from ssm_imitation.teleop.statistics import demo_statistics
+
+    meta = demos.meta
     eps = meta["episodes"]
     attempts = sum(e["attempts"] for e in eps)
     kinds: dict[str, int] = {}
@@ -37,6 +41,7 @@ def collection_report(meta: dict) -> dict:
         "demos_with_corrections": sum(1 for e in eps if e.get("corrections")),
         "corrections": sum(len(e.get("corrections", [])) for e in eps),
         "mean_duration_s": float(np.mean([e["duration_s"] for e in eps])),
+        "statistics": demo_statistics(demos),
     }
 
 
@@ -68,7 +73,7 @@ def collect(task_cfg: DictConfig, collect_cfg: DictConfig, bilateral_cfg: DictCo
                 bar.set_postfix(attempts=attempts, success=f"{n_done / attempts:.0%}")
         finalize(folder)
     demos = load_demos(folder)
-    report = collection_report(demos.meta)
+    report = collection_report(demos)
     if not (folder / REPORT_JSON).is_file():
         atomic_write_json(folder / REPORT_JSON, report)
     if collect_cfg.pictures and not (folder / SIGNALS_PNG).is_file():

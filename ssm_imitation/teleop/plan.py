@@ -7,9 +7,9 @@ orientation (roll, pitch, yaw of the site in the base frame, deg), and a gripper
 angle in deg, or "grip": squeeze with the trial's grip moment). A `repeat` item repeats a list of
 segments. Per segment, `jitter_m` bounds the per-trial random offset of the target (m; one number for all
 axes or [x, y, z]); `on_contact` says what the operator does when it feels an obstacle during
-the segment: `yield` (stop pushing, pause, retry from where the arm is) or `realign` (also back
-off and shift so that the carried object `realign.object` lines up with `realign.anchor`, as
-when the box meets the case wall). Without it the operator pushes through (e.g. the weight of a
+the segment: `yield` (stop pushing, pause, retry from where the arm is) or `realign` (placing into a
+tray or case: landing on its floor ends the segment; meeting a wall or rim makes the operator back
+off and shift away from it, first by `step_m` (m), then retry). Without it the operator pushes through (e.g. the weight of a
 lifted cup).
 
     rpy_deg: [0, 180, 0]           # default site orientation
@@ -31,7 +31,7 @@ from ssm_imitation.envs.paths import tasks_dir
 
 GRIP = "grip"
 ON_CONTACT = ("yield", "realign")
-_SEGMENT_KEYS = {"name", "duration_s", "to", "rpy_deg", "gripper", "jitter_m", "on_contact", "realign"}
+_SEGMENT_KEYS = {"name", "duration_s", "to", "rpy_deg", "gripper", "jitter_m", "on_contact", "step_m"}
 _TARGET_KEYS = {"anchor", "offset_m"}
 
 
@@ -51,7 +51,7 @@ class Segment:
     gripper: float | str | None  # finger-A target (deg), "grip", or None: keep
     jitter_m: tuple[float, float, float]  # per-trial random target offset bound (m), per axis
     on_contact: str | None  # "yield", "realign" or None (push through)
-    realign: tuple[str, str] | None  # (carried object, anchor to align it with) for "realign"
+    step_m: float = 0.0  # m, the first realignment shift ("realign")
 
 
 @dataclass(frozen=True)
@@ -67,9 +67,7 @@ class Plan:
 
     def anchors(self) -> set[str]:
         """Anchor names the plan refers to (besides "base")."""
-        return {s.anchor for s in self.segments if s.anchor not in (None, "base")} | {
-            s.realign[1] for s in self.segments if s.realign
-        }
+        return {s.anchor for s in self.segments if s.anchor not in (None, "base")}
 
 
 def plan_path(task: str) -> Path:
@@ -149,20 +147,17 @@ def _segment(item: dict, at: str) -> Segment:
     jitter = (jitter,) * 3 if isinstance(jitter, (int, float)) else _vec3(jitter, f"{at}: jitter_m")
     if min(jitter) < 0:
         raise PlanError(f"{at}: jitter_m must be >= 0 (m)")
-    realign, on_contact = None, item.get("on_contact")
+    on_contact, step = item.get("on_contact"), item.get("step_m", 0.0)
     if on_contact not in (None, *ON_CONTACT):
         raise PlanError(f"{at}: on_contact must be one of {ON_CONTACT}, got {on_contact!r}")
     if on_contact is not None and anchor is None:
         raise PlanError(f"{at}: on_contact needs a 'to' target (a move)")
-    if on_contact == "realign":
-        r = item.get("realign")
-        if not isinstance(r, dict) or set(r) != {"object", "anchor"}:
-            raise PlanError(f"{at}: on_contact: realign needs realign: {{object: NAME, anchor: NAME}}")
-        realign = (str(r["object"]), str(r["anchor"]))
-    elif "realign" in item:
-        raise PlanError(f"{at}: 'realign' given without on_contact: realign")
+    if on_contact == "realign" and not (isinstance(step, (int, float)) and step > 0):
+        raise PlanError(f"{at}: on_contact: realign needs step_m > 0 (m, the first shift away from a wall), got {step!r}")
+    if on_contact != "realign" and "step_m" in item:
+        raise PlanError(f"{at}: 'step_m' given without on_contact: realign")
     return Segment(name, float(dur), anchor, offset, rpy, float(grip) if isinstance(grip, (int, float)) else grip,
-                   tuple(float(j) for j in jitter), on_contact, realign)
+                   tuple(float(j) for j in jitter), on_contact, float(step))
 
 
 def _vec3(v: object, at: str) -> tuple[float, float, float]:

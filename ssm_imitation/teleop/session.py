@@ -42,6 +42,7 @@ log = logging.getLogger("ssm_imitation.collect")
 SIM_DT = 0.002  # s, MuJoCo step = controller period (checked against the env's model)
 BASE_BODY = "robot0_base"  # the arm's root body, in the env and in the bare leader model
 SITE = "gripper0_right_grip_site"  # the gripper site the plans place (between the pads)
+CORRECTIONS = ("yield", "realign")  # operator events that correct a felt contact
 
 
 @dataclass
@@ -101,6 +102,12 @@ class Teleoperation:
         self._r_lw = r_lb @ r_fb.T
         self._t_lw = x_lb - self._r_lw @ x_fb
 
+    def _touch(self, env) -> tuple[np.ndarray, bool]:
+        """The env's `touch()` (sides of the target the held object touches, on its floor) in the
+        leader's frame: all the operator learns of the true scene, at a felt contact."""
+        sides, floor = env.touch()
+        return (self._r_lw @ np.array([*sides, 0.0]))[:2], floor
+
     def run(self, seed: int, on_period=None) -> Attempt:
         """One trial with `seed` (scene and operator variation); `on_period(k, operator)` after each period."""
         from ssm_imitation.data import observation_from
@@ -114,25 +121,25 @@ class Teleoperation:
         operator = Operator(
             self.plan, self.leader.model, numpy_rng(seed, "operator"), settings=self.settings,
             site=SITE, axis_qpos=self._leader_axis_qpos, q0=q0,
-            anchors={k: self._to_leader(v) for k, v in env.anchors().items()}, dt=SIM_DT,
-            force_gain=self.force_gain,
+            anchors={k: self._to_leader(v) for k, v in env.anchors().items()}, touch=lambda: self._touch(env),
+            dt=SIM_DT, force_gain=self.force_gain,
         )
         ctrl = env.robots[0].composite_controller
         ctrl.set_reference(self._reference_cls(self.leader, operator))
         ctrl.sync()  # the new law starts at the reset state: signals valid at t = 0
         n = self.max_steps + 1
         rec = {(side, s): np.zeros((n, N_AXES), np.float32) for side in (FOLLOWER, LEADER) for s in SIGNALS}
-        poses0 = env.object_poses()
-        objs = {name: np.zeros((n, 7), np.float32) for name in poses0}
+        objs = {name: np.zeros((n, 7), np.float32) for name in env.object_poses()}
+        segment_starts: dict[str, float] = {}  # plan segment -> first control period it was under way (s)
 
-        def record(k: int) -> None:
+        def record(k: int) -> None:  # the recording, not the operator, reads the object poses
             sig = env.robots[0].composite_controller.signals()
             for key, arr in rec.items():
                 arr[k] = sig[key]
             poses = env.object_poses()
             for name, arr in objs.items():
                 arr[k] = poses[name]
-            operator.see({name: self._to_leader(p[:3]) for name, p in poses.items()})
+            segment_starts.setdefault(operator.segment, round(k * self.period, 6))
 
         record(0)
         k, settle = 0, self.settle_steps
@@ -165,7 +172,11 @@ class Teleoperation:
             "time_scale": operator.time_scale,
             "grip_moment": operator.grip_moment,
             "duration_s": k * self.period,
-            "corrections": [e.__dict__ for e in operator.events],
+            "scene": env.scene.as_dict(),
+            "segment_starts": segment_starts,
+            "corrections": [e.__dict__ for e in operator.events if e.kind in CORRECTIONS],
+            "touchdowns": sum(e.kind == "touchdown" for e in operator.events),
+            "perturbations": sum(e.kind == "perturbation" for e in operator.events),
         }
         outcome = env.outcome()
         return Attempt(td, outcome.ok, outcome.failure_kind, truncated, info)

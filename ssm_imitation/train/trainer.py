@@ -210,6 +210,8 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
     torch.manual_seed(derive_seed(seed, "train", "init"))
     model = instantiate(model_cfg)
     model.set_normalization(*normalization_stats(fit, int(tc.horizon)))
+    if not any(p.requires_grad for p in model.parameters()):
+        return _fit_baseline(model, tc, run_dir, key=key, record=record, ids=ids, episodes=episodes)
     optimizer = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad],
                                   lr=float(tc.lr), weight_decay=float(tc.weight_decay))
     gen = torch.Generator().manual_seed(derive_seed(seed, "train", "shuffle"))
@@ -270,3 +272,24 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
     return TrainResult(model=model, checkpoint=run_dir / MODEL_FILE, history=history, best_epoch=best["epoch"],
                        best_val_loss=best["val_loss"], fit_episodes=fit_ids, val_episodes=val_ids,
                        resumed_from_epoch=resumed_from)
+
+
+def _fit_baseline(model, tc: DictConfig, run_dir: Path, *, key: str, record: dict, ids, episodes) -> TrainResult:
+    """A model without trainable parameters (a calibration baseline, `models.Replay`) is fitted from
+    the fitting demos' targets in one pass, recorded as one epoch with its losses."""
+    from ssm_imitation.report.figures import plot_loss_curve
+
+    (fit_ids, val_ids), (fit, val) = ids, episodes
+    horizon = int(tc.horizon)
+    t0 = time.perf_counter()
+    model.fit([leader_target(ep)[horizon:] for ep in fit])
+    history = [{"epoch": 1, "train_loss": validation_loss(model, fit, horizon), "val_loss": validation_loss(model, val, horizon),
+                "wall_s": time.perf_counter() - t0}]
+    info = {"train_key": key, "best_epoch": 1, "best_val_loss": history[0]["val_loss"], "epochs_trained": 1,
+            "epochs": 1, "complete": True}
+    save_checkpoint(run_dir / MODEL_FILE, model.state_dict(), record, info)
+    _write_loss_curve(run_dir, history)
+    plot_loss_curve(history, run_dir / LOSS_PNG)
+    log.info("fitted %s from %d demos (no parameters), val %.5f", type(model).__name__, len(fit), history[0]["val_loss"])
+    return TrainResult(model=model.eval(), checkpoint=run_dir / MODEL_FILE, history=history, best_epoch=1,
+                       best_val_loss=history[0]["val_loss"], fit_episodes=fit_ids, val_episodes=val_ids)
