@@ -313,9 +313,9 @@ def test_reset_does_not_recompile(cup_env, monkeypatch):
 
 
 def test_tasks_dir_repo_then_installed_copy(tmp_path, monkeypatch):
-    from ssm_imitation.envs import paths
+    from ssm_imitation import task_files as paths
 
-    for task, files in {"cup_placing": ["cup.xml", "target.xml"], "case_loading": ["box.xml", "case.xml"]}.items():
+    for task, files in {"cup_placing": ["cup.xml", "target.xml", "tray.xml"], "case_loading": ["box.xml", "case.xml"]}.items():
         for f in files:
             assert paths.task_asset(task, f).is_file()
     installed = tmp_path / "site" / "ssm_imitation" / "tasks"
@@ -330,6 +330,24 @@ def test_tasks_dir_repo_then_installed_copy(tmp_path, monkeypatch):
     monkeypatch.setattr(paths, "PACKAGE_TASKS_DIR", installed)
     with pytest.raises(FileNotFoundError, match="case.xml"):
         paths.task_asset("case_loading", "case.xml")  # a file missing from the copy is named
+
+
+def test_a_changed_task_file_is_another_demonstration_set(tmp_path, monkeypatch):
+    """The demo cache's identity includes the task's files: an edited asset or plan is a new set."""
+    import shutil
+
+    from ssm_imitation import task_files
+    from ssm_imitation.data import demo_folder
+
+    cfg = compose(["task=cup_placing"])
+    before = demo_folder(tmp_path, cfg.task, cfg.collect, cfg.bilateral, seed=0)
+    copy = tmp_path / "tasks"
+    shutil.copytree(task_files.tasks_dir(), copy)
+    monkeypatch.setattr(task_files, "REPO_TASKS_DIR", copy)
+    assert demo_folder(tmp_path, cfg.task, cfg.collect, cfg.bilateral, seed=0) == before
+    plan = copy / "cup_placing" / "plan.yaml"
+    plan.write_text(plan.read_text().replace("duration_s: 2.0", "duration_s: 2.1", 1))
+    assert demo_folder(tmp_path, cfg.task, cfg.collect, cfg.bilateral, seed=0) != before
 
 
 def test_incomplete_task_config_is_a_clear_error():

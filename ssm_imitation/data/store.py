@@ -43,6 +43,7 @@ from ssm_imitation.data.schema import (
 )
 from ssm_imitation.keys import EPISODE, IS_INIT
 from ssm_imitation.seeding import numpy_rng
+from ssm_imitation.task_files import task_digest
 
 log = logging.getLogger(__name__)
 
@@ -84,12 +85,14 @@ def _get(meta: Mapping, dotted: str):
 def demo_folder(data_root, task_cfg, collect_cfg, bilateral_cfg, *, seed: int | None = None) -> Path:
     """The folder of the demonstration set for this task and collection config (and seed, if given).
 
-    Name: `<task name>-<12 hex>`, the hex a SHA-256 of the resolved subtrees and the schema version.
+    Name: `<task name>-<12 hex>`, the hex a SHA-256 of the resolved subtrees, the digest of the task's
+    files (`tasks/<task>/`: assets and operator plan) and the schema version.
     """
-    ident = {"schema_version": SCHEMA_VERSION, "task": _plain(task_cfg), "collect": _plain(collect_cfg),
-             "bilateral": _plain(bilateral_cfg), "seed": seed}
+    task = _plain(task_cfg)
+    ident = {"schema_version": SCHEMA_VERSION, "task": task, "collect": _plain(collect_cfg),
+             "bilateral": _plain(bilateral_cfg), "seed": seed, "task_files": task_digest(task["name"])}
     digest = hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()[:12]
-    return Path(str(data_root)).expanduser() / f"{ident['task']['name']}-{digest}"
+    return Path(str(data_root)).expanduser() / f"{task['name']}-{digest}"
 
 
 def collection_meta(task_cfg, collect_cfg, bilateral_cfg, *, seed: int, sim_dt: float) -> dict:

@@ -8,13 +8,11 @@ environments UpDownRepetitive, UpDownTwice, CupPlacing, CaseLoading.
 import ssm_imitation.robot  # noqa: F401, I001  (registers robot "CraneX7" and its gripper; first)
 import ssm_imitation.control  # noqa: F401  (registers the BILATERAL composite controller)
 from ssm_imitation.envs.factory import make_env, make_torchrl_env
-from ssm_imitation.envs.paths import tasks_dir
 from ssm_imitation.envs.tasks import CaseLoading, CupPlacing, UpDownRepetitive, UpDownTwice
 
 __all__ = [
     "make_env",
     "make_torchrl_env",
-    "tasks_dir",
     "CaseLoading",
     "CupPlacing",
     "UpDownRepetitive",

@@ -12,7 +12,7 @@ from robosuite.utils.mjcf_utils import array_to_string
 
 from ssm_imitation.envs.base import RESTING_TOLERANCE, TaskEnv
 from ssm_imitation.envs.detect import inside_box
-from ssm_imitation.envs.paths import task_asset
+from ssm_imitation.task_files import task_asset
 
 OBJECT_KEYS = (*TaskEnv.required_keys, "object_pos", "tilt_limit", "release_angle")  # object tasks' config
 

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import yaml
 
-from ssm_imitation.envs.paths import tasks_dir
+from ssm_imitation.task_files import tasks_dir
 
 GRIP = "grip"
 ON_CONTACT = ("yield", "realign")
