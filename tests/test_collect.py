@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 
 import functools
+import importlib
 import os
 import re
 import signal
@@ -169,6 +170,45 @@ def test_landing_on_the_floor_ends_the_descent():
     assert [e.kind for e in op.events] == ["touchdown"] and "release" in names and "back_off" not in names
 
 
+def test_the_operator_never_reads_the_true_object_pose(monkeypatch):
+    """The information rule: in a case-loading trial whose case is off its nominal place (the box
+    meets an end wall), no operator code reads where the objects are; it learns of the true scene
+    only through `touch()` at a felt contact, corrects, and succeeds."""
+    import inspect
+
+    from ssm_imitation.envs.base import TaskEnv
+    from ssm_imitation.teleop.session import Teleoperation
+
+    cfg = compose(["task=case_loading", "collect.pictures=false"])
+    session = Teleoperation(cfg.task, cfg.collect, cfg.bilateral, seed=0)
+    def misalignment(seed):  # of the box in the hand against the case, along its length (m)
+        session.env.reset(seed=seed)
+        return abs(session.env.scene.target_offset[0] - session.env.scene.object_offset[0])
+
+    seed = next(s for s in range(100) if misalignment(s) > 0.012)
+    reads, touches = [], []
+    operator_file = inspect.getsourcefile(importlib.import_module("ssm_imitation.teleop.operator"))
+
+    def spy(name):
+        real = getattr(TaskEnv, name)
+
+        def wrapped(self, *a, **k):
+            frame, from_operator = sys._getframe(1), False
+            while frame is not None and not from_operator:
+                from_operator, frame = frame.f_code.co_filename == operator_file, frame.f_back
+            (touches if name == "touch" else reads).append(from_operator)
+            return real(self, *a, **k)
+        return wrapped
+
+    for name in ("item_pose", "object_poses", "object_state", "touch"):
+        monkeypatch.setattr(TaskEnv, name, spy(name))
+    attempt = session.run(seed)
+    assert reads and not any(reads), "the operator read an object pose"
+    assert any(touches), "the operator never felt the case"
+    assert any(c["kind"] == "realign" for c in attempt.info["corrections"]), attempt.info["corrections"]
+    assert attempt.success, attempt.failure_kind
+
+
 # ---- the collector ------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def session(tmp_path_factory):
@@ -252,3 +292,20 @@ def test_scripted_operator_succeeds_on_95_percent_of_attempts(task, tmp_path):
     print(report)
     assert report["demos"] == 24 and report["success_rate"] >= 0.95, report
     assert (folder / "signals.png").stat().st_size > 10_000 and (folder / "stills.png").stat().st_size > 10_000
+
+
+def test_demo_statistics_of_a_set(tmp_path):
+    """Durations, path spread and the table; what a set does not record is "-", not made up."""
+    from synthetic_demos import write_synthetic_demos
+
+    from ssm_imitation.teleop.statistics import demo_statistics, statistics_table
+
+    cfg = compose(["task=up_down_twice", f"data.root={tmp_path}", "collect.n_demos=4", "collect.n_train=3"])
+    lengths = [30, 40, 35, 45]
+    st = demo_statistics(write_synthetic_demos(cfg, lengths))
+    d = (np.array(lengths) - 1) * 0.1
+    assert st["duration_mean_s"] == pytest.approx(d.mean()) and st["duration_cv"] == pytest.approx(d.std() / d.mean())
+    assert st["path_spread_cm"] > 0.5  # random sinusoids: the hand goes different ways
+    assert st["phase_start"] is None and st["target_placement"] is None and st["corrections"] == 0
+    table = statistics_table({"a": st, "b": st})
+    assert "| duration, coefficient of variation | " in table and "| phase start times, mean std (s) | - | - |" in table

@@ -12,7 +12,7 @@ from torchrl.modules import set_recurrent_mode
 
 from ssm_imitation.keys import (ACTION, DONE, IS_INIT, MAMBA_CONV, MAMBA_SSM, NEXT, OBSERVATION, REWARD,
                                 TERMINATED, TRANSFORMER_CONTEXT, TRANSFORMER_FILL)
-from ssm_imitation.models import LSTM, Mamba, Transformer
+from ssm_imitation.models import LSTM, Mamba, Replay, Transformer
 from ssm_imitation.models.mamba import initial_a
 from ssm_imitation.models.selective_scan import selective_scan
 
@@ -22,7 +22,19 @@ FACTORIES = {
     "lstm": lambda: LSTM(),
     "transformer_w5": lambda: Transformer(context=5),
     "transformer_full": lambda: Transformer(context=None, max_len=64),
+    "replay_mean": lambda: _fitted_replay("mean"),
 }
+
+
+def _targets(lengths=(30, 38, 34), seed=4):
+    g = torch.Generator().manual_seed(seed)
+    return [torch.randn(n, 16, generator=g, dtype=torch.float64).cumsum(0) * 0.1 for n in lengths]
+
+
+def _fitted_replay(mode: str) -> Replay:
+    replay = Replay(mode=mode, max_len=64).double()
+    replay.fit(_targets())
+    return replay
 
 
 def make(name: str, dtype=torch.float64):
@@ -77,7 +89,7 @@ def test_step_by_step_equals_sequence(name, grad):
         assert torch.equal(v, seq[NEXT, k][:, -1]) or (v - seq[NEXT, k][:, -1]).abs().max() < 1e-5
 
 
-@pytest.mark.parametrize("name", ["mamba", "lstm", "transformer_w5", "transformer_full"])
+@pytest.mark.parametrize("name", ["mamba", "lstm", "transformer_w5", "transformer_full", "replay_mean"])
 def test_chunks_with_carried_state_equal_one_sequence(name):
     model = make(name)
     # a reset inside a chunk (row 1) and one on a chunk's first step with a carried state (row 0)
@@ -264,7 +276,7 @@ class EchoEnv(EnvBase):
         return seed
 
 
-@pytest.mark.parametrize("name", ["mamba", "lstm", "transformer_w5"])
+@pytest.mark.parametrize("name", ["mamba", "lstm", "transformer_w5", "replay_mean"])
 def test_primer_and_collector(name):
     """A Collector on an InitTracker env: the actions it records equal one sequence-mode replay."""
     model = make(name, torch.float32)
@@ -279,3 +291,24 @@ def test_primer_and_collector(name):
     with torch.no_grad():
         replay = run_sequence(model, data[OBSERVATION][None], data[IS_INIT][None])
     assert (replay[ACTION][0] - data[ACTION]).abs().max() < 1e-5
+
+
+def test_replay_plays_its_trajectory_by_the_clock_whatever_it_sees():
+    """The calibration baselines: "demo" is the first demonstration as recorded, "mean" the
+    time-normalised mean (equal demos resampled give that demo back); the command at step t of an
+    episode is row t, the last row held after the end, and the observation changes nothing."""
+    targets = _targets()
+    demo = _fitted_replay("demo")
+    demo.set_normalization(torch.zeros(16), torch.ones(16), torch.zeros(16), torch.ones(16))
+    obs, is_init = episodes(2, 40)
+    with torch.no_grad():
+        a = run_sequence(demo, obs, is_init)[ACTION]
+        b = run_sequence(demo, obs * 5.0 + 1.0, is_init)[ACTION]
+    assert torch.equal(a, b)
+    assert torch.allclose(a[0, :30], targets[0]) and torch.allclose(a[0, 30:], targets[0][-1].expand(10, 16))
+    mean = Replay(mode="mean", max_len=64).double()
+    mean.fit([targets[1], targets[1].clone()])
+    assert torch.allclose(mean.trajectory[:38], targets[1]) and int(mean.length) == 38
+    assert not any(p.requires_grad for p in mean.parameters())  # the trainer fits it, no gradient steps
+    with pytest.raises(ValueError, match="mode"):
+        Replay(mode="median")

@@ -36,7 +36,9 @@ from ssm_imitation.evaluate.online_report import (
     write_records,
     write_video,
 )
+from ssm_imitation.envs.detect import PHASES
 from ssm_imitation.keys import ACTION, FOLLOWER, IS_INIT, LEADER, LPF_STATE, NEXT, POS, TORQUE
+from ssm_imitation.models import Replay
 from ssm_imitation.policy import LowPassFilter, execution_period, make_policy, policy_primers
 
 # ---------------------------------------------------------------- metrics
@@ -104,6 +106,20 @@ def _up_down(n_cycles: int, hold_s: float, dt: float = 0.1, drift: float = 0.0) 
     q = np.zeros((len(p), 8))
     q[:, 1], q[:, 3] = 0.4 * p, -0.6 * p
     return q
+
+
+def test_envelope_exit_names_the_first_step_and_channel_outside():
+    from ssm_imitation.evaluate.envelope import Envelope, channel_names
+
+    t = np.arange(50) * 0.1
+    demos = [np.stack([np.sin(t + p)] * 16, axis=1) for p in (0.0, 0.1, 0.2)]
+    env = Envelope.from_demos(demos, 0.1, channel_names(["pos", "torque"]), tolerance_s=0.2, margin=0.05)
+    assert env.first_exit(demos[1]) is None and env.first_exit(demos[0][:30]) is None
+    bad = demos[1].copy()
+    bad[27:, 10] += 0.5  # J3 torque pushed out from 2.7 s
+    assert env.first_exit(bad) == (pytest.approx(2.7), "J3 torque")
+    longer = np.concatenate([demos[1], np.repeat(demos[1][-1:], 10, 0)])  # holds still after the demos end
+    assert env.first_exit(longer) is None
 
 
 def test_up_down_axis_counts_cycles_and_detects_the_stop():
@@ -240,28 +256,8 @@ class Constant(TensorDictModuleBase):
         return td
 
 
-class ReplayLeader(TensorDictModuleBase):
-    """Replays a demonstration's leader stream: at step k it commands leader[k + 1] (horizon 1)."""
-
-    in_keys = [IS_INIT]
-    out_keys = [ACTION]
-    act_dim = 16
-
-    def __init__(self, demo):
-        super().__init__()
-        self.stream = torch.cat([demo[(LEADER, POS)], demo[(LEADER, TORQUE)]], -1)
-        self.k = 0
-
-    def forward(self, td):
-        if td[IS_INIT].all():
-            self.k = 0
-        self.k += 1
-        td.set(ACTION, self.stream[min(self.k, len(self.stream) - 1)].clone())
-        return td
-
-
-def _cfg(*over: str) -> DictConfig:
-    return compose(["+model=mamba", "task=cup_placing", "evaluate.trials=1", *over])
+def _cfg(*over: str, model: str = "mamba") -> DictConfig:
+    return compose([f"+model={model}", "task=cup_placing", "evaluate.trials=1", *over])
 
 
 def _seeds(cfg) -> list[int]:
@@ -308,6 +304,7 @@ def test_constant_policy_holds_still_and_times_out(home):
         env.close()
     assert len(trial.reference) == 20  # the env truncates at task.max_duration
     assert trial.success is False and trial.failure_kind == "timeout"
+    assert trial.phase is None and trial.phase_times == {}  # it never reached the cup
     assert not trial.saturated and not trial.at_joint_limit
     drift = np.abs(trial.follower - home[:8].numpy()).max()
     assert drift < 0.01, f"a constant command should hold the arm still, it moved {drift:.4f} rad"
@@ -409,24 +406,58 @@ def test_batched_trials_keep_their_states_apart(home):
         np.testing.assert_allclose(b.follower, a.follower, atol=1e-5)
 
 
+def _replay_of(demo, cfg) -> Replay:
+    """The blind calibration baseline fitted to one demonstration (leader one step ahead)."""
+    replay = instantiate(cfg.model)
+    target = torch.cat([demo[(LEADER, POS)], demo[(LEADER, TORQUE)]], -1)
+    replay.set_normalization(torch.zeros(16), torch.ones(16), target.mean(0), target.std(0) + 1e-3)
+    replay.fit([target[1:]])
+    return replay
+
+
 def test_replaying_a_demonstration_succeeds_on_its_seed():
-    """Teleoperate one cup-placing demonstration, then let a policy command its recorded leader
-    stream in closed loop on the same seed: the trial must succeed (and it ends at the success,
-    before the demonstration's settling tail)."""
-    cfg = _cfg()
+    """Teleoperate one cup-placing demonstration, then let the blind replay baseline command its
+    recorded leader stream in closed loop on the same seed: the trial must succeed (and it ends at
+    the success, before the demonstration's settling tail), every task phase reached in order."""
+    cfg = _cfg(model="replay")
     demo, info = _session(cfg).demo(0)
-    policy = make_policy(ReplayLeader(demo))
+    policy = make_policy(_replay_of(demo, cfg))
     env, subs = _eval_env(cfg, policy, 0.1)
     try:
         (trial,) = run_trials(env, subs, policy, [info["seed"]])
     finally:
         env.close()
     assert trial.success, f"replaying demo (seed {info['seed']}) failed: {trial.failure_kind}"
+    assert trial.phase == "released" and list(trial.phase_times) == list(PHASES)
+    assert list(trial.phase_times.values()) == sorted(trial.phase_times.values())
     assert len(trial.reference) < demo.batch_size[0]
     # the follower retraces the demonstration (hold reference: within a few centiradians; the
     # operator's fast, skewed moves and back-offs are where it lags most)
     err = np.abs(trial.follower - demo[(FOLLOWER, POS)][1 : len(trial.follower) + 1].numpy()).max(0)
     assert err[:7].max() < 0.08, f"the arm left the demonstrated path by {err[:7].max():.3f} rad"
+
+
+def test_a_blind_replay_fails_where_the_case_moved():
+    """Case loading with the case at its nominal place: the replayed demonstration succeeds on its
+    seed. The same seed with the case 15 mm further along its length, which the arm would feel at
+    the end wall: the blind replay lands the box on the wall and fails; the demonstrations'
+    envelope shows where."""
+    still = ("task=case_loading", "scene.case_loading.target_offset_m=[0.0,0.0]", "scene.case_loading.object_offset_m=[0.0,0.0]")
+    cfg = _cfg(*still, model="replay")
+    demo, info = _session(cfg).demo(0)
+    outcomes = {}
+    for name, over in (("nominal", ()), ("moved", ("task.case_pos=[0.275,-0.1]",))):
+        c = _cfg(*still, *over, model="replay")
+        policy = make_policy(_replay_of(demo, c))
+        env, subs = _eval_env(c, policy, 0.1)
+        try:
+            (outcomes[name],) = run_trials(env, subs, policy, [info["seed"]])
+        finally:
+            env.close()
+    assert outcomes["nominal"].success, outcomes["nominal"].failure_kind
+    moved = outcomes["moved"]
+    assert moved.success is False and moved.failure_kind in ("tipped", "outside", "dropped"), moved.failure_kind
+    assert moved.phase in ("carried", "placed") and any(k == "fixture_side" for _, k in moved.contacts)
 
 
 def _stage(cfg, policy, run_dir, demos):

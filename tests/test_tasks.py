@@ -135,6 +135,34 @@ def test_drop_is_free_flight_after_a_touch():
     assert h.moved
 
 
+def _phases(samples):
+    """TrialHistory fed samples (touching, supported, rise m, over target, in target, fixture) every 10 ms."""
+    h = TrialHistory()
+    for i, (touching, supported, rise, over, inside, fixture) in enumerate(samples):
+        h.update(0.01 * i, touching, supported, 0.0, rise=rise, over_target=over, in_target=inside, fixture=fixture)
+    return h
+
+
+def test_phases_of_a_scripted_success_and_of_failures():
+    approach = [(False, True, 0.0, False, False, ())] * 3
+    grasp = [(True, True, 0.0, False, False, ())] * 2
+    lift = [(True, False, 0.005 * k, False, False, ()) for k in range(1, 7)]
+    carry = [(True, False, 0.03, True, False, ())] * 3
+    wall = [(True, True, 0.02, True, False, ("side",))] * 2
+    place = [(True, True, 0.0, True, True, ("floor",))] * 2
+    release = [(False, True, 0.0, True, True, ("floor",))] * 2
+    done = _phases(approach + grasp + lift + carry + wall + place + release)
+    assert list(done.phase_times) == ["reached", "grasped", "lifted", "carried", "placed"]
+    assert list(done.phase_times.values()) == sorted(done.phase_times.values())
+    assert done.phase_reached(success=True) == "released" and done.phase_reached(success=False) == "placed"
+    assert [k for _, k in done.events] == ["gripper", "fixture_side", "fixture_floor"]
+    assert done.events[1][0] == pytest.approx(0.01 * 14)  # the box met the wall at 0.14 s
+    # failures: never touched; grasped but never lifted 2 cm; lifted, never over the target
+    assert _phases(approach).phase_reached(False) is None
+    assert _phases(approach + grasp + lift[:3]).phase_reached(False) == "grasped"
+    assert _phases(approach + grasp + lift).phase_reached(False) == "lifted"
+
+
 # ----- the envs' detectors on simulated states ---------------------------------------------------
 def test_cup_placed_upright_in_square_succeeds(cup_env):
     centre = cup_env.target_pos + np.array([0.03, -0.04, 0.045])  # off-centre, inside the square

@@ -3,7 +3,7 @@
 `demo_statistics(demos)` (a loaded `Demos`) gives plain data for the collection report; fields a
 set does not record (sets collected before they were recorded) are None.
 
-- duration: mean (s) and coefficient of variation of the episode durations;
+- duration: mean (s) and coefficient of variation of the episode durations (first to last step);
 - phase timing: per plan segment, the mean and std (s) of the time it started, over the demos
   that have it; the mean of those stds;
 - path spread: the gripper site's path (forward kinematics of the follower's angles on the bare
@@ -64,7 +64,7 @@ def path_spread_cm(paths: list[np.ndarray]) -> float:
 def demo_statistics(demos, site: str = "gripper0_right_grip_site") -> dict:
     """The statistics of a demonstration set (see the module docstring)."""
     eps = demos.meta["episodes"]
-    durations = np.array([e["duration_s"] for e in eps], float)
+    durations = np.array([(e["length"] - 1) * demos.meta["task"]["control_period"] for e in eps], float)
     starts = [e.get("segment_starts") for e in eps]
     phase = None
     if all(s is not None for s in starts):
