@@ -40,6 +40,10 @@ class Encoder(TensorDictModuleBase):
         self.register_buffer("obs_std", torch.ones(self.obs_dim))
         self.register_buffer("act_mean", torch.zeros(self.act_dim))
         self.register_buffer("act_std", torch.ones(self.act_dim))
+        # execution-time bound of each commanded channel (physical units; +-inf = unbounded), see bound_actions
+        self.register_buffer("act_lo", torch.full((self.act_dim,), -torch.inf))
+        self.register_buffer("act_hi", torch.full((self.act_dim,), torch.inf))
+        self.register_buffer("obs_clip", torch.tensor(torch.inf))  # execution-time bound of the normalised inputs (stds)
         keys = list(self.state_spec())
         self.in_keys = [OBSERVATION, IS_INIT, *keys]
         self.out_keys = [ACTION, *[(NEXT, k) for k in keys]]
@@ -61,6 +65,16 @@ class Encoder(TensorDictModuleBase):
         y, nxt = self._sequence(x[:, None], reset[:, None], state)
         return y[:, 0], {k: v[:, 0] for k, v in nxt.items()}
 
+    # buffers a checkpoint may lack (written before they existed): their defaults mean "unbounded"
+    OPTIONAL_BUFFERS = ("act_lo", "act_hi", "obs_clip")
+
+    def _load_from_state_dict(self, state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys,
+                              error_msgs):
+        for name in self.OPTIONAL_BUFFERS:
+            state_dict.setdefault(prefix + name, getattr(self, name).detach().clone())
+        super()._load_from_state_dict(state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys,
+                                      error_msgs)
+
     # -- normalisation ------------------------------------------------------------------
     def set_normalization(self, obs_mean, obs_std, act_mean, act_std) -> None:
         """Store the per-signal statistics (tensors [obs_dim] / [act_dim], physical units)."""
@@ -73,17 +87,34 @@ class Encoder(TensorDictModuleBase):
                 raise ValueError(f"{name} must be finite (and > 0 for a std): {value.tolist()}")
             getattr(self, name).copy_(value)
 
+    def bound_actions(self, lo: torch.Tensor, hi: torch.Tensor) -> None:
+        """Bound every commanded channel to [lo, hi] (physical units, [act_dim] each) in eval mode (execution
+        and offline evaluation), so that a command can never run away; training sees the raw output."""
+        lo, hi = (torch.as_tensor(v, dtype=self.act_lo.dtype) for v in (lo, hi))
+        if lo.shape != (self.act_dim,) or hi.shape != (self.act_dim,) or not bool((lo <= hi).all()):
+            raise ValueError(f"action bounds must be [{self.act_dim}] each with lo <= hi")
+        self.act_lo.copy_(lo)
+        self.act_hi.copy_(hi)
+
+    def clip_inputs(self, stds: float) -> None:
+        """Clip the normalised inputs to +- `stds` in eval mode (execution, offline evaluation)."""
+        if not stds > 0:
+            raise ValueError(f"the input clip must be > 0 (normalised units), got {stds}")
+        self.obs_clip.fill_(float(stds))
+
     def normalize_action(self, action: torch.Tensor) -> torch.Tensor:
         """Physical action -> the normalised signals the loss compares."""
         return (action - self.act_mean) / self.act_std
 
     def normalize_observation(self, obs: torch.Tensor) -> torch.Tensor:
-        """Physical observation -> the network's input scale."""
-        return (obs - self.obs_mean) / self.obs_std
+        """Physical observation -> the network's input scale (within +- `clip_inputs` in eval mode)."""
+        x = (obs - self.obs_mean) / self.obs_std
+        return x if self.training else torch.maximum(torch.minimum(x, self.obs_clip), -self.obs_clip)
 
     def denormalize_action(self, y: torch.Tensor) -> torch.Tensor:
-        """The network's output -> physical action (rad, N*m)."""
-        return y * self.act_std + self.act_mean
+        """The network's output -> physical action (rad, N*m), within `bound_actions` in eval mode."""
+        a = y * self.act_std + self.act_mean
+        return a if self.training else torch.maximum(torch.minimum(a, self.act_hi), self.act_lo)
 
     # -- TorchRL plumbing ---------------------------------------------------------------
     @property

@@ -134,6 +134,7 @@ def _train_epoch(model, optimizer, fit, tc, chunk: int | None, gen: torch.Genera
     params = [p for p in model.parameters() if p.requires_grad]
     for start in range(0, len(order), tc.batch_size):
         batch = make_batch([fit[i] for i in order[start:start + tc.batch_size]], tc.horizon)
+        batch.obs = perturb_inputs(model, batch.obs, tc.robust, gen)
         t_max = batch.obs.shape[1]
         step = chunk or t_max
         state: dict = {}
@@ -154,6 +155,32 @@ def _train_epoch(model, optimizer, fit, tc, chunk: int | None, gen: torch.Genera
             if chunk:
                 state = final_state(model, out)
     return total / count
+
+
+def perturb_inputs(model, obs: torch.Tensor, robust: DictConfig, gen: torch.Generator) -> torch.Tensor:
+    """A training batch's inputs [B, T, obs] (physical) with the robustness perturbations of
+    `train.robust`: Gaussian noise of `input_noise_std` normalised units, and each input channel of
+    a sequence hidden (set to the demos' mean) with probability `channel_dropout`. Drawn from `gen`
+    (the batch-order generator: a resumed run draws the same)."""
+    noise, drop = float(robust.input_noise_std), float(robust.channel_dropout)
+    if noise > 0:
+        obs = obs + noise * model.obs_std * torch.randn(obs.shape, generator=gen)
+    if drop > 0:
+        hidden = torch.rand(obs.shape[0], 1, obs.shape[2], generator=gen) < drop
+        obs = torch.where(hidden, model.obs_mean.expand_as(obs), obs)
+    return obs
+
+
+def execution_bounds(model, fit, horizon: int, robust: DictConfig) -> None:
+    """Set the execution-time bounds of `train.robust` on `model`: commands within the fitting demos'
+    [min, max] widened by `output_margin` of the range, normalised inputs within +- `input_clip`."""
+    if robust.output_margin is not None:
+        act = torch.cat([leader_target(ep)[horizon:] for ep in fit])
+        lo, hi = act.min(0).values, act.max(0).values
+        widen = float(robust.output_margin) * (hi - lo)
+        model.bound_actions(lo - widen, hi + widen)
+    if robust.input_clip is not None:
+        model.clip_inputs(float(robust.input_clip))
 
 
 def validation_loss(model, episodes, horizon: int) -> float:
@@ -195,7 +222,8 @@ def train(train_cfg: DictConfig, model_cfg: DictConfig, window_cfg: DictConfig, 
     if tc.num_threads:
         torch.set_num_threads(int(tc.num_threads))
     try:
-        return _fit(tc, model_cfg, window_cfg.length, run_dir, seed=int(seed), key=key, record=record,
+        train_seed = int(seed) if tc.seed is None else int(tc.seed)  # a replicate's weights and batch order
+        return _fit(tc, model_cfg, window_cfg.length, run_dir, seed=train_seed, key=key, record=record,
                     ids=(fit_ids, val_ids), episodes=(fit, val), label=demos.meta["task"]["name"])
     finally:
         torch.set_num_threads(threads)
@@ -210,6 +238,7 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
     torch.manual_seed(derive_seed(seed, "train", "init"))
     model = instantiate(model_cfg)
     model.set_normalization(*normalization_stats(fit, int(tc.horizon)))
+    execution_bounds(model, fit, int(tc.horizon), tc.robust)
     if not any(p.requires_grad for p in model.parameters()):
         return _fit_baseline(model, tc, run_dir, key=key, record=record, ids=ids, episodes=episodes)
     optimizer = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad],
