@@ -24,3 +24,4 @@ hydra:
     subdir: ${hydra.job.num}_${hydra:runtime.choices.model}_${task.name}_${window.name}
   job:
     chdir: false
+  output_subdir: null  # the app writes .hydra/ itself, once a run is accepted (a rejected run changes no record)

@@ -5,6 +5,11 @@ evaluate_online -> report. Each is skipped when its output exists for the same c
 cached by task and collection config (data.root), and in the run folder the checkpoint and the
 sections of metrics.json carry the key of the config that made them. To resume an interrupted run
 or add a stage to a finished one, run again with `hydra.run.dir=<run folder>`.
+
+Before any stage the whole config is checked (`ssm_imitation.config_schema`): each problem is one
+line `error: <key>=<value>: <what is allowed>` and the exit code is 2; the run folder's records
+(config.yaml, metrics.json, .hydra/) are written only once a run is accepted. Exit codes: 0 done,
+1 bad data or checkpoint, 2 config rejected, 130 interrupted (finished work kept; run again to resume).
 """
 
 from __future__ import annotations
@@ -12,47 +17,41 @@ from __future__ import annotations
 import hashlib
 import logging
 import os
+import shutil
 import sys
+import time
 from pathlib import Path
 
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from ssm_imitation.config import conf_dir, register_resolvers
+from ssm_imitation.config import ConfigError, conf_dir, register_resolvers
+from ssm_imitation.config_schema import InvalidConfig, validate_config
 
 register_resolvers()
 log = logging.getLogger("ssm_imitation")
+_STARTED = time.time() - 1.0  # s, before Hydra makes the run folder (1 s: coarse file-system clocks)
 if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
     os.environ.setdefault("MUJOCO_GL", "egl")  # headless: offscreen rendering (figures, video) through EGL
 
-STAGES = ("collect", "train", "evaluate_offline", "evaluate_online", "report")
+RECORD_FILE = "config.yaml"  # the resolved config of the run, written once the run is accepted
+HYDRA_RECORDS = ".hydra"  # Hydra's records of the job (config, hydra, overrides), written by the app with config.yaml
 
 
-def _default_choice(group: str) -> str | None:
-    """The option of `group` in the primary config's defaults list."""
-    for entry in OmegaConf.load(conf_dir() / "config.yaml").defaults:
-        if isinstance(entry, DictConfig) and group in entry:
-            return entry[group]
-    return None
+def check_run_folder(run_dir: Path, key: str) -> None:
+    """Refuse a run folder that holds a run of another training config (ConfigError); nothing is written."""
+    from ssm_imitation.report import read_metrics
+    from ssm_imitation.train.checkpoint import recorded_train_key
 
-
-def check_config(cfg: DictConfig, choices: dict) -> None:
-    """Reject stage lists and option combinations that cannot run (ConfigError)."""
-    from ssm_imitation.config import ConfigError
-
-    unknown = [s for s in cfg.stages if s not in STAGES]
-    if unknown:
-        raise ConfigError(f"unknown stage(s) {unknown}; stages are {list(STAGES)}")
-    a_init = choices.get("a_init")
-    if "a_init" not in cfg.model and a_init is not None and a_init != _default_choice("a_init"):
-        raise ConfigError(f"a_init={a_init} sets Mamba's A matrix, but model {choices.get('model')} has none; "
-                          "drop the a_init override or use +model=mamba")
+    recorded = {recorded_train_key(run_dir), read_metrics(run_dir).get("run", {}).get("train_key")} - {None, key}
+    if recorded:
+        raise ConfigError(f"{run_dir} holds a run of another config (train key {sorted(recorded)[0]}, this config "
+                          f"{key}); use a new run folder, or run it again with the config it was made with")
 
 
 def _load_demos(cfg: DictConfig, folder: Path, required: bool = True):
     """The demonstration set in `folder`, checked against this config; None if it is not collected
     and not `required`."""
-    from ssm_imitation.config import ConfigError
     from ssm_imitation.data import is_finalized, load_demos
 
     if not is_finalized(folder):
@@ -68,41 +67,51 @@ def _key(*parts) -> str:
     return hashlib.sha256("|".join(map(str, parts)).encode()).hexdigest()[:16]
 
 
-def run(cfg: DictConfig, run_dir: Path, choices: dict) -> dict:
-    """Run the configured stages into `run_dir`; returns metrics.json's content."""
-    from ssm_imitation.config import ConfigError, resolved
+def run(cfg: DictConfig, run_dir: Path, choices: dict, records: dict[str, str] | None = None) -> dict:
+    """Run the configured stages into `run_dir`; returns metrics.json's content.
+
+    Nothing is written into `run_dir` until the run is accepted: the whole config passed
+    `validate_config` (InvalidConfig otherwise), the folder holds no run of another training
+    config, the training demos fit the window (ConfigError otherwise) and, without the train stage,
+    the folder has this config's checkpoint to evaluate (CheckpointError). Then config.yaml, the
+    "run" section of metrics.json and `records` (path in `run_dir` -> text) are written.
+    """
+    validate_config(cfg, choices)
+    from ssm_imitation.config import resolved
     from ssm_imitation.data import demo_folder
     from ssm_imitation.data.atomic import atomic_write_text
-    from ssm_imitation.report import read_metrics, update_metrics, write_report
+    from ssm_imitation.report import update_metrics, write_report
     from ssm_imitation.train import load_policy, train, train_key
-    from ssm_imitation.train.checkpoint import read_checkpoint
+    from ssm_imitation.train.trainer import check_lengths
 
-    check_config(cfg, choices)
     seed = int(cfg.seed)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(run_dir / "config.yaml", OmegaConf.to_yaml(resolved(cfg)))
     key = train_key(cfg)
-    update_metrics(run_dir, "run", {
-        "model": choices.get("model"), "task": cfg.task.name, "window": cfg.window.name,
-        "a_init": cfg.a_init.name if "a_init" in cfg.model else None, "seed": seed, "train_key": key})
+    check_run_folder(run_dir, key)
     stages = set(cfg.stages)
-    metrics = read_metrics(run_dir)
     folder = demo_folder(cfg.data.root, cfg.task, cfg.collect, cfg.bilateral, seed=seed)  # the one place
     demos, policy = None, None
 
     if "collect" in stages:
         from ssm_imitation.teleop.collection import collect
 
-        log.info("demos: %s", collect(cfg.task, cfg.collect, cfg.bilateral, folder, seed=seed))
+        log.info("demos: %s", collect(cfg.task, cfg.collect, cfg.bilateral, folder, seed=seed))  # the demo cache
     if "train" in stages:
         demos = _load_demos(cfg, folder)
+        check_lengths(cfg.window.length, int(cfg.train.horizon), float(cfg.task.control_period), demos.episodes("train"))
+    elif {"evaluate_offline", "evaluate_online"} & stages:
+        policy = load_policy(run_dir)  # this config's (check_run_folder), or CheckpointError: nothing to evaluate
+
+    # accepted: the run's records
+    for name, text in {RECORD_FILE: OmegaConf.to_yaml(resolved(cfg)), **(records or {})}.items():
+        atomic_write_text(run_dir / name, text)
+    metrics = update_metrics(run_dir, "run", {
+        "model": choices.get("model"), "task": cfg.task.name, "window": cfg.window.name,
+        "a_init": cfg.a_init.name if "a_init" in cfg.model else None, "seed": seed, "train_key": key})
+
+    if "train" in stages:
         result = train(cfg.train, cfg.model, cfg.window, demos, run_dir, seed=seed, key=key, record=resolved(cfg))
         policy = result.model
         metrics = update_metrics(run_dir, "train", {"key": key, **result.summary()})
-    if {"evaluate_offline", "evaluate_online"} & stages and policy is None:
-        if read_checkpoint(run_dir)[2]["train_key"] != key:
-            raise ConfigError(f"the checkpoint in {run_dir} was trained with another config; add the train stage")
-        policy = load_policy(run_dir)
     if "evaluate_offline" in stages:
         if metrics.get("offline", {}).get("key") == key:
             log.info("evaluate_offline: cached in %s", run_dir)
@@ -134,30 +143,56 @@ def run(cfg: DictConfig, run_dir: Path, choices: dict) -> dict:
 
 
 def _user_errors() -> tuple[type[BaseException], ...]:
-    """Errors that are the user's to fix: shown as one line, no traceback."""
-    from ssm_imitation.config import ConfigError
+    """Errors in the data or a checkpoint that are the user's to fix: shown as one line, no traceback."""
     from ssm_imitation.data import DatasetError
     from ssm_imitation.train import CheckpointError
 
-    return ConfigError, CheckpointError, DatasetError
+    return CheckpointError, DatasetError
+
+
+def _hydra_records(cfg: DictConfig) -> dict[str, str]:
+    """Hydra's records of this job: what Hydra itself writes before the job when `hydra.output_subdir`
+    is set (conf/config.yaml sets it to null, so a rejected run cannot overwrite them)."""
+    from hydra.core.hydra_config import HydraConfig
+
+    return {f"{HYDRA_RECORDS}/config.yaml": OmegaConf.to_yaml(cfg),
+            f"{HYDRA_RECORDS}/hydra.yaml": OmegaConf.to_yaml(HydraConfig.instance().cfg),
+            f"{HYDRA_RECORDS}/overrides.yaml": OmegaConf.to_yaml(HydraConfig.get().overrides.task)}
+
+
+def _reject(run_dir: Path, lines: list[str]) -> None:
+    """Print a rejected run's problems (one line each), remove the folder Hydra made for it if it
+    holds nothing but the empty log Hydra opened in this process, and exit with code 2."""
+    print("\n".join(f"error: {line}" for line in lines), file=sys.stderr)
+    entries = list(run_dir.iterdir()) if run_dir.is_dir() else []
+    made_now = entries and all(p.is_file() and p.suffix == ".log" and p.stat().st_size == 0
+                               and p.stat().st_mtime >= _STARTED for p in entries)
+    if made_now and run_dir.resolve() not in (Path.cwd(), *Path.cwd().parents):
+        shutil.rmtree(run_dir, ignore_errors=True)
+    raise SystemExit(2)
 
 
 @hydra.main(config_path=str(conf_dir()), config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> dict:
-    if "model" not in cfg:
-        models = sorted(p.stem for p in (conf_dir() / "model").glob("*.yaml"))
-        raise SystemExit(f"choose a model with +model=NAME; models: {', '.join(models)}")
     from hydra.core.hydra_config import HydraConfig
 
     hc = HydraConfig.get()
     run_dir = Path(hc.runtime.output_dir)
     try:
-        return run(cfg, run_dir, dict(hc.runtime.choices))
+        return run(cfg, run_dir, dict(hc.runtime.choices), records=_hydra_records(cfg))
+    except InvalidConfig as e:  # raised before anything heavy is imported: fast
+        _reject(run_dir, e.problems)
+    except ConfigError as e:
+        _reject(run_dir, [str(e)])
+    except KeyboardInterrupt:
+        print(f"interrupted; resume with hydra.run.dir={run_dir}", file=sys.stderr)
+        raise SystemExit(130) from None
     except _user_errors() as e:
         raise SystemExit(f"error: {e}") from None
-    except KeyboardInterrupt:
-        raise SystemExit(f"interrupted; resume with hydra.run.dir={run_dir}") from None
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except KeyboardInterrupt:  # before the run started (imports, config composition)
+        raise SystemExit(130) from None

@@ -1,8 +1,9 @@
 """Synthetic demonstration sets in the dataset's on-disk layout, for trainer and app tests.
 
-The leader moves along smooth per-episode sinusoids; the follower tracks it one step late, and
-the torques follow the position error (action-reaction), so predicting the leader one step ahead
-from the follower is learnable. Written with the dataset's own EpisodeWriter and finalize.
+The leader moves along smooth per-episode sinusoids about the middle of each joint range (so the
+angles are ones the robot can take); the follower tracks it one step late, and the torques follow
+the position error (action-reaction), so predicting the leader one step ahead from the follower
+is learnable. Written with the dataset's own EpisodeWriter and finalize.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from tensordict import TensorDict
 from ssm_imitation.data import EpisodeWriter, collection_meta, demo_folder, finalize, load_demos, observation_from
 from ssm_imitation.keys import (DONE, EPISODE, FOLLOWER, IS_INIT, LEADER, N_AXES, NEXT, OBSERVATION, POS, TIME,
                                 TORQUE, TRUNCATED, VEL)
+from ssm_imitation.robot.limits import axis_limits
 
 
 def synthetic_episode(index: int, length: int, period_s: float, obs_signals, rng: np.random.Generator) -> TensorDict:
@@ -25,7 +27,8 @@ def synthetic_episode(index: int, length: int, period_s: float, obs_signals, rng
     freq = rng.uniform(0.15, 0.35, N_AXES)  # Hz
     phase = rng.uniform(0, 2 * np.pi, N_AXES)
     amp = rng.uniform(0.2, 0.6, N_AXES)  # rad
-    leader = amp * np.sin(2 * np.pi * freq * t[:, None] + phase)
+    lim = axis_limits()
+    leader = (lim.angle_low + lim.angle_high) / 2 + amp * np.sin(2 * np.pi * freq * t[:, None] + phase)
     follower = np.concatenate([leader[:1], leader[:-1]])  # one step late
     tau = 2.0 * (leader - follower)  # N*m, leader feels the follower's lag
     steps = slice(0, length)

@@ -13,8 +13,9 @@ import pytest
 from omegaconf import OmegaConf
 from synthetic_demos import write_synthetic_demos
 
-from ssm_imitation.__main__ import check_config, run
-from ssm_imitation.config import ConfigError, compose
+from ssm_imitation.__main__ import run
+from ssm_imitation.config import compose
+from ssm_imitation.config_schema import InvalidConfig, config_problems
 
 LENGTHS = [30, 34, 38, 30, 42, 36, 31, 40]  # model steps per synthetic demo
 TINY = ["collect.n_demos=8", "collect.n_train=6", "train.epochs=3", "stages=[train,evaluate_offline,report]"]
@@ -54,13 +55,14 @@ def _app(*args, cwd, env=None, timeout=120):
                           timeout=timeout, env={**os.environ, **(env or {})})
 
 
-def test_a_init_on_a_model_without_one_is_rejected():
-    check_config(compose(["+model=mamba", "a_init=fixed_0.5"]), {"model": "mamba", "a_init": "fixed_0.5"})
-    check_config(compose(["+model=lstm"]), {"model": "lstm", "a_init": "learned"})
-    with pytest.raises(ConfigError, match="a_init=fixed_0.5 sets Mamba's A matrix, but model lstm has none"):
-        check_config(compose(["+model=lstm", "a_init=fixed_0.5"]), {"model": "lstm", "a_init": "fixed_0.5"})
-    with pytest.raises(ConfigError, match="unknown stage"):
-        check_config(compose(["+model=lstm", "stages=[train,evaluate]"]), {"model": "lstm"})
+def test_a_init_on_a_model_without_one_is_rejected(tmp_path):
+    assert config_problems(compose(["+model=mamba", "a_init=fixed_0.5"]), {"model": "mamba", "a_init": "fixed_0.5"}) == []
+    assert config_problems(compose(["+model=lstm"]), {"model": "lstm", "a_init": "learned"}) == []
+    assert config_problems(compose(["+model=lstm", "a_init=fixed_0.5"]), {"model": "lstm", "a_init": "fixed_0.5"}) == [
+        "a_init='fixed_0.5': sets Mamba's A matrix, but model lstm has none; drop the a_init override or use +model=mamba"]
+    with pytest.raises(InvalidConfig, match="stages=.*each one of 'collect', 'train'"):
+        run(compose(["+model=lstm", "stages=[train,evaluate]"]), tmp_path / "run", {"model": "lstm"})
+    assert not (tmp_path / "run").exists()
 
 
 def test_invalid_combination_on_the_command_line_is_one_clear_line(data_root, tmp_path):

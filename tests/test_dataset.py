@@ -42,11 +42,12 @@ from ssm_imitation.keys import (
     OBJECTS,
     OBSERVATION,
     POS,
-    SIGNALS,
     TIME,
     TORQUE,
     TRUNCATED,
+    VEL,
 )
+from ssm_imitation.robot.limits import axis_limits
 from ssm_imitation.seeding import derive_seed, numpy_rng
 
 N_DEMOS, N_TRAIN = 6, 4
@@ -64,12 +65,16 @@ def meta_of(cfg, seed=0):
 
 def make_episode(index: int, length: int, seed: int, period: float = 0.1, obs_signals=("pos", "torque"),
                  objects=(OBJECT,)) -> TensorDict:
-    """A synthetic episode with the schema's keys and shapes (random signals)."""
+    """A synthetic episode with the schema's keys and shapes (random signals the robot can produce:
+    angles uniform in the joint ranges, torques within the servo limits)."""
     g = torch.Generator().manual_seed(seed)
+    lim = axis_limits()
+    low, high = torch.tensor(lim.angle_low).float(), torch.tensor(lim.angle_high).float()
     td = TensorDict({}, batch_size=[length])
     for side in (FOLLOWER, LEADER):
-        for sig in SIGNALS:
-            td.set((side, sig), torch.randn(length, 8, generator=g))
+        td.set((side, POS), low + (high - low) * torch.rand(length, 8, generator=g))
+        td.set((side, VEL), torch.randn(length, 8, generator=g))
+        td.set((side, TORQUE), torch.tensor(lim.torque).float() * (2 * torch.rand(length, 8, generator=g) - 1))
     td.set(OBSERVATION, observation_from(td, obs_signals))
     td.set(EPISODE, torch.full((length,), index, dtype=torch.int64))
     td.set(TIME, (torch.arange(length, dtype=torch.float64) * period).float().unsqueeze(-1))

@@ -29,7 +29,7 @@ def run(tmp_path_factory):
     """A run folder as the trainer writes it: an untrained Mamba with non-trivial normalisation."""
     torch.manual_seed(0)
     config = resolved(compose(["+model=mamba"]))
-    model = build_model(config)
+    model = build_model(config["model"])
     g = torch.Generator().manual_seed(1)
     model.set_normalization(torch.randn(16, generator=g), 0.5 + torch.rand(16, generator=g),
                             torch.randn(16, generator=g), 0.5 + torch.rand(16, generator=g))

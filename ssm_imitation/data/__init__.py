@@ -19,6 +19,7 @@ from ssm_imitation.data.store import (
     collection_meta,
     demo_folder,
     finalize,
+    finished_episodes,
     is_finalized,
     load_demos,
 )
@@ -31,6 +32,7 @@ __all__ = [
     "collection_meta",
     "demo_folder",
     "finalize",
+    "finished_episodes",
     "is_finalized",
     "load_demos",
     "make_replay_buffer",

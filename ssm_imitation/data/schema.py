@@ -12,7 +12,10 @@ One step holds (keys from `ssm_imitation.keys`, all float32 unless said):
 | (NEXT, DONE), (NEXT, TRUNCATED) | [1] bool | done at the last step only; truncated implies done |
 | (OBJECTS, name) | [7] | object pose: pos (m) + quaternion (w, x, y, z) |
 
-Any other key is rejected: the schema is the contract, a new key is added here.
+Any other key is rejected: the schema is the contract, a new key is added here. Values must be
+finite and physically possible (`check_values`, at write and at load): every angle within its
+joint range widened by ANGLE_MARGIN_RAD, every torque within the servo's limit widened by
+TORQUE_MARGIN, both from the robot model (`ssm_imitation.robot.limits`).
 """
 
 from __future__ import annotations
@@ -32,14 +35,22 @@ from ssm_imitation.keys import (
     NEXT,
     OBJECTS,
     OBSERVATION,
+    POS,
     SIGNALS,
     TIME,
+    TORQUE,
     TRUNCATED,
 )
 
 SCHEMA_VERSION = 1
 POSE_DIM = 7  # pos (m) + quaternion (w, x, y, z)
 TIME_TOL_S = 1e-4  # allowed |time - k * control_period| (s)
+# How far a recorded signal may pass the robot's limits. MuJoCo's joint limits are soft (a joint
+# pushed into its stop passes it a little) and the torques are reaction-force-observer estimates,
+# which can pass the servo limit in an impact. Teleoperated demonstrations of all four tasks stay
+# >= 0.19 rad inside every joint range and below 0.85 of every servo limit.
+ANGLE_MARGIN_RAD = 0.1  # rad beyond either end of a joint's range
+TORQUE_MARGIN = 0.5  # share of the servo limit beyond it: |torque| <= 1.5 x limit
 
 
 class DatasetError(ValueError):
@@ -112,7 +123,8 @@ def check_episode(td: TensorDictBase, index: int, obs_signals: Sequence[str], co
     """Raise DatasetError unless `td` is one valid episode (batch [T], T >= 1) with index `index`.
 
     Checks the layout, the episode index, the init/done/truncated flags, the time base
-    (k * control_period s), finite values and that OBSERVATION is made of the follower signals.
+    (k * control_period s), the values (`check_values`) and that OBSERVATION is made of the
+    follower signals.
     `objects`: the object names it must hold (None: whatever it holds).
     """
     where = f"episode {index}"
@@ -138,12 +150,40 @@ def check_episode(td: TensorDictBase, index: int, obs_signals: Sequence[str], co
         raise DatasetError(
             f"{where}: {TIME!r} is not k * control_period ({control_period} s); off by up to {err:.3g} s"
         )
+    check_values(td, where)
+    if not torch.equal(td.get(OBSERVATION), observation_from(td, obs_signals)):
+        raise DatasetError(f"{where}: {OBSERVATION!r} is not the follower signals {list(obs_signals)} concatenated")
+
+
+def check_values(td: TensorDictBase, where: str) -> None:
+    """Raise DatasetError unless every float is finite and every angle and torque (both arms) is
+    within the robot's limits with the margins above, naming the first value outside them."""
     for key in td.keys(include_nested=True, leaves_only=True):
         t = td.get(key)
         if t.is_floating_point() and not bool(torch.isfinite(t).all()):
             raise DatasetError(f"{where}: {key_name(key)} has non-finite values")
-    if not torch.equal(td.get(OBSERVATION), observation_from(td, obs_signals)):
-        raise DatasetError(f"{where}: {OBSERVATION!r} is not the follower signals {list(obs_signals)} concatenated")
+    from ssm_imitation.robot.limits import axis_limits  # the robot model (robosuite): only when data is checked
+
+    lim = axis_limits()
+    tau = torch.as_tensor((1.0 + TORQUE_MARGIN) * lim.torque, dtype=torch.float32)
+    for side in (FOLLOWER, LEADER):
+        _within(td, (side, POS), torch.as_tensor(lim.angle_low - ANGLE_MARGIN_RAD, dtype=torch.float32),
+                torch.as_tensor(lim.angle_high + ANGLE_MARGIN_RAD, dtype=torch.float32), "rad",
+                f"its joint range widened by {ANGLE_MARGIN_RAD} rad", where)
+        _within(td, (side, TORQUE), -tau, tau, "N*m", f"{1 + TORQUE_MARGIN:g} x its servo limit", where)
+
+
+def _within(td: TensorDictBase, key, low: torch.Tensor, high: torch.Tensor, unit: str, what: str, where: str) -> None:
+    x = td.get(key)
+    bad = (x < low) | (x > high)
+    if not bool(bad.any()):
+        return
+    row, axis = (int(i) for i in bad.nonzero()[0])
+    episode = td.get(EPISODE)
+    ep = int(episode[row])
+    step = row - int((episode == ep).nonzero()[0, 0])
+    raise DatasetError(f"{where}: {key_name(key)} of axis {axis + 1} is {float(x[row, axis]):.6g} {unit} at step {step} "
+                       f"of episode {ep}, outside [{float(low[axis]):.4g}, {float(high[axis]):.4g}] {unit} ({what})")
 
 
 def check_expected(meta: Mapping, expect: Mapping, path: str = "") -> None:

@@ -8,8 +8,10 @@
 
 A collection killed at any point keeps every finished episode and shows no half one (each episode
 folder is written as a hidden temporary and renamed); `EpisodeWriter.done_indices()` says what to
-skip on resume. `load_demos` checks the metadata, the checksums and sizes of every tensor file
-and the tensors' layout against the schema, and raises `DatasetError` naming what is wrong.
+skip on resume. `load_demos` checks the metadata, the checksums and sizes of every tensor file,
+the tensors' layout against the schema and their values (finite, within the robot's joint ranges
+and servo limits, see `schema.check_values`), and raises `DatasetError` naming what is wrong;
+`EpisodeWriter.write` and `finalize` check each episode the same way.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ from ssm_imitation.data.schema import (
     check_episode,
     check_expected,
     check_layout,
+    check_values,
     key_name,
     object_names,
     step_schema,
@@ -265,6 +268,11 @@ def _file_records(root: Path) -> dict:
             for p in sorted(root.rglob("*")) if p.is_file()}
 
 
+def finished_episodes(folder) -> list[int]:
+    """Indices of the episodes finished in `folder` (a collection in progress, interrupted or done)."""
+    return _done_indices(Path(folder) / EPISODES_DIR)
+
+
 def is_finalized(folder) -> bool:
     """Whether `folder` holds a finished demonstration set (what `load_demos` reads)."""
     return (Path(folder) / META_JSON).is_file()
@@ -384,6 +392,7 @@ def load_demos(folder, expect: Mapping | None = None) -> Demos:
             raise DatasetError(f"file {path} is corrupt (SHA-256 differs from {META_JSON})")
     td = _load_td(data)
     check_layout(td, meta["collect"]["obs_signals"], meta["objects"], str(data))
+    check_values(td, str(data))
     eps = meta["episodes"]
     lengths = [e["length"] for e in eps]
     if td.batch_size[0] != meta["n_steps"] or sum(lengths) != meta["n_steps"]:

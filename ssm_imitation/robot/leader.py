@@ -19,7 +19,8 @@ AXIS_JOINTS = ARM_JOINTS + [FINGER_A]
 AXIS_ACTUATORS = ARM_ACTUATORS + [FINGER_ACTUATOR]
 
 
-def _compile_bare_arm() -> mujoco.MjModel:
+def compile_bare_arm() -> mujoco.MjModel:
+    """The MuJoCo model of a bare CRANE-X7 with its gripper (robot 0's names, no scene)."""
     arm = CraneX7(idn=0)
     arm.add_gripper(CraneX7Gripper(idn="0_right"))  # the names robosuite gives robot 0
     return mujoco.MjModel.from_xml_string(arm.get_xml())
@@ -40,7 +41,7 @@ class LeaderArm:
         links; off by default (a bare arm moved by hand in free space; joint limits still hold),
         which takes about 40% off the leader's step."""
         if LeaderArm._MODEL is None:
-            LeaderArm._MODEL = _compile_bare_arm()
+            LeaderArm._MODEL = compile_bare_arm()
         self.model = copy.copy(LeaderArm._MODEL)
         if like is not None:
             o, lo = self.model.opt, like.opt

@@ -28,7 +28,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import torch
-from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from tqdm.auto import tqdm
 
@@ -38,7 +37,14 @@ from ssm_imitation.data.batching import leader_target, make_batch
 from ssm_imitation.keys import ACTION, EPISODE, OBSERVATION
 from ssm_imitation.models.sequence import eval_pass, final_state, run_sequence
 from ssm_imitation.seeding import derive_seed, numpy_rng
-from ssm_imitation.train.checkpoint import MODEL_FILE, TRAIN_STATE_FILE, load_train_state, save_checkpoint, save_train_state
+from ssm_imitation.train.checkpoint import (
+    MODEL_FILE,
+    TRAIN_STATE_FILE,
+    build_model,
+    load_train_state,
+    save_checkpoint,
+    save_train_state,
+)
 
 log = logging.getLogger(__name__)
 
@@ -208,7 +214,7 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
 
     (fit_ids, val_ids), (fit, val) = ids, episodes
     torch.manual_seed(derive_seed(seed, "train", "init"))
-    model = instantiate(model_cfg)
+    model = build_model(model_cfg)
     model.set_normalization(*normalization_stats(fit, int(tc.horizon)))
     if not any(p.requires_grad for p in model.parameters()):
         return _fit_baseline(model, tc, run_dir, key=key, record=record, ids=ids, episodes=episodes)

@@ -1,0 +1,322 @@
+"""The schema of every config group and the rules between groups: the one place to declare a key.
+
+- a key of a group: one field in the group's class (type and range; the YAML file keeps the
+  default and the comment);
+- a new config group: its class and one entry in `GROUPS`;
+- a new encoder: its argument class and one entry in `ENCODERS`, which is also the checkpoint
+  loader's allow-list of the classes it builds;
+- a rule between groups: a function decorated with `@rule(<groups it reads>)` yielding `Problem`s.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import AfterValidator, Field, model_validator
+
+from ssm_imitation.config_schema.base import (
+    Axes,
+    Count,
+    Dispatch,
+    Fraction,
+    Group,
+    Index,
+    Interval,
+    Name,
+    NonNegative,
+    OpenUnit,
+    Period,
+    Positive,
+    Problem,
+    RuleError,
+    XY,
+    default_choice,
+    rule,
+    show,
+    unique,
+)
+from ssm_imitation.keys import ACTION_SIGNALS, N_AXES, SIGNALS
+
+STAGES = ("collect", "train", "evaluate_offline", "evaluate_online", "report")  # the app's stages, in order
+CAMERAS = ("frontview", "agentview", "sideview", "birdview", "robot0_robotview", "robot0_eye_in_hand")
+
+
+class Task(Group):
+    """conf/task/*.yaml: keys every task has."""
+
+    name: Name
+    env_name: Name
+    control_period: Period  # s, model period of the demonstrations and of training
+    max_duration: Positive  # s, episode limit
+    max_steps: Count  # episode limit in model steps (interpolated)
+    placement_noise: NonNegative  # m
+
+    @model_validator(mode="after")
+    def _period_fits(self):
+        if self.control_period > self.max_duration:
+            raise RuleError("control_period", self.control_period,
+                            f"must be at most task.max_duration ({self.max_duration} s)")
+        return self
+
+
+class ObjectTask(Task):
+    object_pos: XY
+    tilt_limit: Annotated[float, Field(gt=0, lt=1.5708)]  # rad
+    release_angle: Positive  # rad, finger A opening counted as released
+
+
+class CupPlacingTask(ObjectTask):
+    target_pos: XY
+
+
+class CaseLoadingTask(ObjectTask):
+    case_pos: XY
+
+
+class Window(Group):
+    name: Name
+    length: Count | None  # model steps; null = whole episodes
+
+
+class AInit(Group):
+    """conf/a_init/*.yaml (and Mamba's `a_init` argument)."""
+
+    name: Name
+    learn: bool
+    init: Literal["constant", "s4d_real", "geometric"]
+    value: float | None  # 1/s in units of delta; constant and geometric need it < 0
+    ratio: Positive | None = None  # geometric only
+
+    @model_validator(mode="after")
+    def _value_for_init(self):
+        if self.init != "s4d_real" and (self.value is None or not self.value < 0):
+            raise RuleError("value", self.value, f"must be a number < 0 for init={self.init!r}")
+        return self
+
+
+class Bilateral(Group):
+    kp: Positive  # 1/s^2
+    kd: Positive  # 1/s
+    kf: Positive
+    cutoff: Positive  # rad/s
+    cutoff_velocity: Positive | None  # rad/s; null = cutoff
+    cutoff_dob: Positive | None
+    cutoff_rfob: Positive | None
+    nominal_inertia: Literal["scheduled", "constant"]
+    encoder_counts: Index  # per revolution; 0 = ideal angle
+    torque_quantisation: bool
+    torque_noise_std: NonNegative  # N*m
+    no_load_speed: NonNegative  # rad/s; 0 = off
+    seed: Index
+    policy_reference: Literal["hold", "interpolate"]
+
+
+class Data(Group):
+    root: Name  # path of the demonstration cache
+
+
+class Variation(Group):
+    time_scale: Fraction
+    segment_time: Fraction
+    path_scale: NonNegative
+
+
+class Contact(Group):
+    deviation_m: Positive
+    dwell_s: NonNegative
+    pause_s: Interval
+    backoff_m: NonNegative
+    backoff_s: Positive
+    max_retries: Index
+    realign_noise_m: NonNegative
+    max_shift_m: NonNegative
+
+
+class Operator(Group):
+    stiffness: Axes  # N*m/rad
+    damping: Axes  # N*m*s/rad
+    feedforward: NonNegative
+    integral_time_s: Positive
+    integral_max: Axes  # N*m
+    max_torque: Axes  # N*m
+    grip_moment: Interval  # N*m
+    grip_close_deg: float
+    ik_dt: Positive  # s
+    variation: Variation
+    contact: Contact
+
+
+class Collect(Group):
+    n_demos: Count
+    n_train: Index
+    obs_signals: Annotated[list[Literal[SIGNALS]], Field(min_length=1), AfterValidator(unique)]
+    max_attempts: Count
+    settle_s: NonNegative
+    pictures: bool
+    operator: Operator
+
+    @model_validator(mode="after")
+    def _split(self):
+        if self.n_train > self.n_demos:
+            raise RuleError("n_train", self.n_train, f"must be at most collect.n_demos ({self.n_demos})")
+        return self
+
+
+class Train(Group):
+    epochs: Count
+    batch_size: Count  # demos per batch
+    lr: Positive
+    weight_decay: NonNegative
+    grad_clip: Positive | None  # max gradient norm; null = off
+    horizon: Count  # model steps ahead
+    val_fraction: OpenUnit
+    checkpoint_every: Count  # epochs
+    num_threads: Count | None  # null = torch's default
+
+
+class Evaluate(Group):
+    trials: Count
+    control_period: Period | None  # s; null = the task's
+    lpf_tau: Positive | None  # s; null = off
+    batch: Count
+    hf_cutoff_hz: Positive
+    video: bool
+    video_camera: Literal[CAMERAS]
+
+
+class Run(Group):
+    """The top-level keys that are not groups."""
+
+    seed: Index
+    stages: Annotated[list[Literal[STAGES]], Field(min_length=1), AfterValidator(unique)]
+
+
+# ---------------------------------------------------------------- encoders (also the checkpoint allow-list)
+
+
+class EncoderArgs(Group):
+    obs_dim: Count
+    act_dim: Count
+
+
+class MambaArgs(EncoderArgs):
+    d_model: Count
+    n_blocks: Count
+    d_state: Count
+    d_conv: Count
+    expand: Count
+    gmlp: bool
+    dropout: Fraction
+    dt_rank: Count | Literal["auto"]
+    a_init: AInit | None
+
+
+class LSTMArgs(EncoderArgs):
+    hidden: Count
+    num_layers: Count
+    dropout: Fraction
+
+
+class TransformerArgs(EncoderArgs):
+    d_model: Count
+    n_heads: Count
+    n_layers: Count
+    d_ff: Count
+    dropout: Fraction
+    context: Count | None  # steps; null = the episode (max_len)
+    max_len: Count | None
+
+    @model_validator(mode="after")
+    def _shapes(self):
+        if self.d_model % self.n_heads:
+            raise RuleError("n_heads", self.n_heads, f"must divide model.d_model ({self.d_model})")
+        if self.context is None and self.max_len is None:
+            raise RuleError("max_len", self.max_len, "must be an integer >= 1 when model.context is null")
+        return self
+
+
+# `_target_` -> its arguments. The only classes a config or a checkpoint may build.
+ENCODERS: dict[str, type[EncoderArgs]] = {
+    "ssm_imitation.models.Mamba": MambaArgs,
+    "ssm_imitation.models.LSTM": LSTMArgs,
+    "ssm_imitation.models.Transformer": TransformerArgs,
+}
+
+
+TASKS = {"UpDownRepetitive": Task, "UpDownTwice": Task, "CupPlacing": CupPlacingTask, "CaseLoading": CaseLoadingTask}
+
+# Config group -> its schema.
+GROUPS: dict[str, type[Group] | Dispatch] = {
+    "task": Dispatch("env_name", TASKS),
+    "window": Window,
+    "a_init": AInit,
+    "bilateral": Bilateral,
+    "data": Data,
+    "collect": Collect,
+    "train": Train,
+    "evaluate": Evaluate,
+    "model": Dispatch("_target_", ENCODERS, consumed=True),
+}
+
+
+# ---------------------------------------------------------------- rules between groups
+
+
+@rule("model", "collect")
+def _observation_width(c: dict, choices: dict):
+    want = N_AXES * len(c["collect"]["obs_signals"])
+    if c["model"]["obs_dim"] != want:
+        yield Problem("model.obs_dim", c["model"]["obs_dim"],
+                      f"must be {want} ({N_AXES} axes x collect.obs_signals {show(c['collect']['obs_signals'])})")
+
+
+@rule("model")
+def _action_width(c: dict, choices: dict):
+    want = N_AXES * len(ACTION_SIGNALS)
+    if c["model"]["act_dim"] != want:
+        yield Problem("model.act_dim", c["model"]["act_dim"],
+                      f"must be {want} (the leader's {' and '.join(ACTION_SIGNALS)} of {N_AXES} axes)")
+
+
+@rule("model", "a_init")
+def _a_init_needs_mamba(c: dict, choices: dict):
+    chosen = choices.get("a_init")
+    if "a_init" not in ENCODERS[c["model"]["_target_"]].model_fields and chosen not in (None, default_choice("a_init")):
+        yield Problem("a_init", chosen, f"sets Mamba's A matrix, but model {choices.get('model', c['model']['_target_'])} "
+                                        "has none; drop the a_init override or use +model=mamba")
+
+
+@rule("window", "task")
+def _window_fits_episode(c: dict, choices: dict):
+    n, limit = c["window"]["length"], c["task"]["max_steps"]
+    if n is not None and n > limit:
+        yield Problem("window.length", n, f"must be at most the episode limit task.max_steps ({limit} steps)")
+
+
+@rule("train", "task")
+def _horizon_fits_episode(c: dict, choices: dict):
+    if c["train"]["horizon"] >= c["task"]["max_steps"]:
+        yield Problem("train.horizon", c["train"]["horizon"],
+                      f"must be less than the episode limit task.max_steps ({c['task']['max_steps']} steps)")
+
+
+@rule("run", "collect")
+def _demos_for_the_stages(c: dict, choices: dict):
+    n, n_train = c["collect"]["n_demos"], c["collect"]["n_train"]
+    if "train" in c["stages"] and n_train < 2:
+        yield Problem("collect.n_train", n_train, "must be at least 2 to train (one demo is held out for validation)")
+    if "evaluate_offline" in c["stages"] and n - n_train < 1:
+        yield Problem("collect.n_train", n_train, f"must be less than collect.n_demos ({n}) to leave a test demo "
+                                                   "for evaluate_offline")
+
+
+@rule("evaluate", "task")
+def _evaluation_timing(c: dict, choices: dict):
+    ev, task = c["evaluate"], c["task"]
+    if ev["control_period"] is not None and ev["control_period"] > task["max_duration"]:
+        yield Problem("evaluate.control_period", ev["control_period"],
+                      f"must be at most task.max_duration ({task['max_duration']} s)")
+    nyquist = 0.5 / task["control_period"]
+    if ev["hf_cutoff_hz"] >= nyquist:
+        yield Problem("evaluate.hf_cutoff_hz", ev["hf_cutoff_hz"],
+                      f"must be below the Nyquist frequency of task.control_period ({nyquist:g} Hz)")
