@@ -34,8 +34,10 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import socket
 import struct
+import sys
 import time
 from collections import Counter
 from pathlib import Path
@@ -191,18 +193,50 @@ def make_server(run: str | Path, host: str = "127.0.0.1", port: int = 0, lpf_tau
     return PolicyServer(make_policy(encoder, lpf_tau, period_s), host, port)
 
 
+def _number(kind, low, text: str, *, strict: bool = True):
+    """argparse type: a finite `kind` > low (>= low if not `strict`)."""
+    try:
+        v = kind(text)
+    except ValueError:
+        v = None
+    if v is None or not math.isfinite(v) or not (v > low if strict else v >= low):
+        raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'} "
+                                         f"{'>' if strict else '>='} {low}")
+    return v
+
+
+def _port(text: str) -> int:
+    v = _number(int, 0, text, strict=False)
+    if v > 65535:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a UDP port (0-65535)")
+    return v
+
+
 def main(argv: list[str] | None = None) -> None:
+    """The command line. Bad arguments: usage and exit code 2 (argparse); a run folder that cannot be
+    served: one line and exit code 1; Ctrl-C while loading: exit code 130, while serving: a clean stop."""
     p = argparse.ArgumentParser(prog="python -m ssm_imitation.serve", description=__doc__.split("\n")[0])
     p.add_argument("run", help="run folder (or its model.safetensors)")
     p.add_argument("--host", default="127.0.0.1", help="address to bind")
-    p.add_argument("--port", type=int, default=0, help="UDP port; 0 = any free port (printed)")
-    p.add_argument("--lpf-tau", type=float, default=None, help="low-pass time constant on the action (s); off if unset")
-    p.add_argument("--period", type=float, default=None, help="control period for the filter (s); default the run's")
-    p.add_argument("--max-requests", type=int, default=None, help="stop after N datagrams")
-    p.add_argument("--idle-timeout", type=float, default=None, help="stop after S s without a datagram")
+    p.add_argument("--port", type=_port, default=0, help="UDP port; 0 = any free port (printed)")
+    p.add_argument("--lpf-tau", type=lambda t: _number(float, 0, t), default=None,
+                   help="low-pass time constant on the action (s); off if unset")
+    p.add_argument("--period", type=lambda t: _number(float, 0, t), default=None,
+                   help="control period for the filter (s); default the run's")
+    p.add_argument("--max-requests", type=lambda t: _number(int, 0, t), default=None, help="stop after N datagrams")
+    p.add_argument("--idle-timeout", type=lambda t: _number(float, 0, t), default=None,
+                   help="stop after S s without a datagram")
     args = p.parse_args(argv)
+    if args.period is not None and args.lpf_tau is None:
+        p.error("--period is the low-pass filter's period: it needs --lpf-tau")
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
-    server = make_server(args.run, args.host, args.port, args.lpf_tau, args.period)
+    try:
+        server = make_server(args.run, args.host, args.port, args.lpf_tau, args.period)
+    except KeyboardInterrupt:
+        print("interrupted before serving", file=sys.stderr)
+        raise SystemExit(130) from None
+    except (ValueError, OSError) as e:  # CheckpointError is a ValueError; OSError: the address cannot be bound
+        raise SystemExit(f"error: {e}") from None
     print(f"serving {args.run} on {server.address[0]}:{server.address[1]}", flush=True)
     try:
         server.serve(args.max_requests, args.idle_timeout)
@@ -216,4 +250,7 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except KeyboardInterrupt:  # before main (imports)
+        raise SystemExit(130) from None

@@ -5,8 +5,10 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -52,7 +54,7 @@ def test_main_job_fills_the_run_folder(model, window, data_root, tmp_path):
 
 def _app(*args, cwd, env=None, timeout=120):
     return subprocess.run([sys.executable, "-m", "ssm_imitation", *args], cwd=cwd, capture_output=True, text=True,
-                          timeout=timeout, env={**os.environ, **(env or {})})
+                          timeout=timeout, env={**os.environ, "PYTHONPATH": str(ROOT), **(env or {})})
 
 
 def test_a_init_on_a_model_without_one_is_rejected(tmp_path):
@@ -68,8 +70,65 @@ def test_a_init_on_a_model_without_one_is_rejected(tmp_path):
 def test_invalid_combination_on_the_command_line_is_one_clear_line(data_root, tmp_path):
     out = _app("+model=lstm", "window.length=35", f"data.root={data_root}", *TINY, f"hydra.run.dir={tmp_path}",
                cwd=tmp_path)
-    assert out.returncode != 0 and "Traceback" not in out.stderr
+    assert out.returncode == 2 and "Traceback" not in out.stderr
     assert "error: window.length=35 steps (3.5 s) is longer than the shortest training episode" in out.stderr
+    assert not (tmp_path / "config.yaml").exists() and not (tmp_path / "metrics.json").exists()
+
+
+@pytest.fixture(scope="module")
+def finished_run(data_root, tmp_path_factory):
+    """A run folder the app finished (train, evaluate_offline, report), with Hydra's records."""
+    run_dir = tmp_path_factory.mktemp("finished") / "run"
+    out = _app("+model=lstm", f"data.root={data_root}", *TINY, f"hydra.run.dir={run_dir}", cwd=run_dir.parent)
+    assert out.returncode == 0, out.stderr[-3000:]
+    return run_dir
+
+
+def _records(run_dir: Path) -> dict:
+    return {p.relative_to(run_dir): (p.read_bytes(), p.stat().st_mtime_ns) for p in sorted(run_dir.rglob("*"))
+            if p.is_file() and p.suffix != ".log"}
+
+
+@pytest.mark.parametrize("change", [["train.lr=0.002"], ["train.lr=abc"], ["evaluate.trials=0"]], ids=" ".join)
+def test_a_rejected_rerun_leaves_the_folders_records_as_they_were(finished_run, data_root, change):
+    before = _records(finished_run)
+    assert {Path("config.yaml"), Path("metrics.json"), Path(".hydra/overrides.yaml")} <= set(before)
+    out = _app("+model=lstm", f"data.root={data_root}", *TINY, *change, f"hydra.run.dir={finished_run}",
+               cwd=finished_run.parent)
+    lines = out.stderr.splitlines()
+    assert out.returncode == 2 and len(lines) == 1 and lines[0].startswith("error: "), out.stderr
+    if change == ["train.lr=0.002"]:
+        assert f"{finished_run} holds a run of another config" in lines[0]
+    assert _records(finished_run) == before  # config.yaml, metrics.json, .hydra/, checkpoint: untouched
+
+
+def test_evaluating_a_folder_without_a_checkpoint_writes_no_record(data_root, tmp_path):
+    from ssm_imitation.train import CheckpointError
+
+    cfg = compose(["+model=lstm", f"data.root={data_root}", *TINY, "stages=[evaluate_offline,report]"])
+    (tmp_path / "run").mkdir()
+    with pytest.raises(CheckpointError, match="has no model.safetensors; train first"):
+        run(cfg, tmp_path / "run", {"model": "lstm"})
+    assert list((tmp_path / "run").iterdir()) == []
+
+
+def test_ctrl_c_during_training_prints_the_resume_line(data_root, tmp_path):
+    run_dir = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "ssm_imitation", "+model=lstm", f"data.root={data_root}", *TINY,
+                             "train.epochs=100000", "train.checkpoint_every=1", f"hydra.run.dir={run_dir}"],
+                            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONPATH": str(ROOT)})
+    try:
+        deadline = time.monotonic() + 120
+        while not (run_dir / "train_state.pt").is_file() and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.2)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err[-3000:]
+    assert "Traceback" not in err and err.splitlines()[-1] == f"interrupted; resume with hydra.run.dir={run_dir}"
+    assert (run_dir / "model.safetensors").is_file()  # finished epochs are kept
 
 
 def test_joblib_multirun_runs_two_jobs(data_root, tmp_path):

@@ -276,6 +276,28 @@ def test_resume_after_a_killed_run_gives_the_uninterrupted_set(tmp_path, session
     assert collect(cfg.task, cfg.collect, cfg.bilateral, folder, seed=int(cfg.seed)) == folder  # cached: as it is
 
 
+def test_ctrl_c_keeps_the_finished_demos_and_says_how_to_resume(tmp_path):
+    from ssm_imitation.data import demo_folder
+
+    cfg = tiny_cfg(tmp_path)
+    folder = demo_folder(cfg.data.root, cfg.task, cfg.collect, cfg.bilateral, seed=int(cfg.seed))
+    cmd = [sys.executable, "-m", "ssm_imitation.collect", *TINY, f"data.root={tmp_path}", "hydra.run.dir=" + str(tmp_path / "run")]
+    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 90
+        while not (folder / "episodes" / "000000").is_dir() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130 and "Traceback" not in err, err[-3000:]
+    m = re.search(rf"interrupted; ([12]) of 3 demonstrations of up_down_twice are kept in {re.escape(str(folder))}; "
+                  "run the same command again to resume$", err.strip())
+    assert m, err[-3000:]
+    assert len([p for p in (folder / "episodes").iterdir() if not p.name.startswith(".")]) == int(m.group(1))
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("task", ["cup_placing", "case_loading"])
 def test_scripted_operator_succeeds_on_95_percent_of_attempts(task, tmp_path):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import signal
@@ -175,6 +176,14 @@ BAD_EPISODES = {
     "observation": (_set(OBSERVATION, lambda td: torch.cat([td.get((FOLLOWER, POS)), td.get((LEADER, TORQUE))], -1)),
                     "follower signals"),
     "2-d batch": (lambda td: td.reshape(2, -1), "batch size"),
+    "absurd torque": (_set((LEADER, TORQUE), lambda td: td.get((LEADER, TORQUE)).index_put(
+        (torch.tensor([5]), torch.tensor([1])), torch.tensor(50_000.0))),
+        r"leader/torque of axis 2 is 50000 N\*m at step 5 of episode 0, outside \[-15.9, 15.9\] N\*m "
+        r"\(1.5 x its servo limit\)"),
+    "angle past the joint range": (_set((FOLLOWER, POS), lambda td: td.get((FOLLOWER, POS)).index_put(
+        (torch.tensor([7]), torch.tensor([3])), torch.tensor(0.2))),  # joint 4's range is [-2.7751, 0] rad
+        r"follower/pos of axis 4 is 0.2 rad at step 7 of episode 0, outside \[-2.875, 0.1\] rad "
+        r"\(its joint range widened by 0.1 rad\)"),
     "objects tensor": (lambda td: td.exclude(OBJECTS).set(OBJECTS, torch.zeros(td.shape[0], 7)), "one \\[7\\] pose"),
 }
 
@@ -187,6 +196,45 @@ def test_writer_rejects_a_bad_episode_with_a_clear_message(tmp_path, cfg, name):
         writer.write(0, edit(make_episode(0, 20, seed=0)), info_of(0))
     assert writer.done_indices() == []
     assert list(writer.episodes_dir.iterdir()) == []  # nothing half-written is left
+
+
+def test_values_within_the_margins_pass(tmp_path, cfg):
+    lim = axis_limits()
+    td = make_episode(0, 20, seed=0)
+    pos, tau = td.get((FOLLOWER, POS)).clone(), td.get((LEADER, TORQUE)).clone()
+    pos[3] = torch.tensor(lim.angle_high + 0.099).float()  # just past each range, inside the margin
+    tau[4] = torch.tensor(-1.49 * lim.torque).float()
+    td.set((FOLLOWER, POS), pos)
+    td.set((LEADER, TORQUE), tau)
+    td.set(OBSERVATION, observation_from(td, ("pos", "torque")))
+    EpisodeWriter(tmp_path / "set", meta_of(cfg)).write(0, td, info_of(0))
+
+
+def _poke(file: Path, index: int, value: float) -> None:
+    """Overwrite float32 number `index` of a memmapped tensor file in place."""
+    data = np.fromfile(file, dtype=np.float32)
+    data[index] = value
+    data.tofile(file)
+
+
+def test_an_absurd_value_on_disk_is_refused_when_the_set_is_rebuilt_and_when_it_is_loaded(finished):
+    # rebuilding the set from an edited episode (finalize re-checks every episode)
+    _poke(finished / "episodes" / "000002" / "leader" / "torque.memmap", 8 * 4 + 1, 50_000.0)
+    (finished / "meta.json").unlink()
+    with pytest.raises(DatasetError, match=r"episode 2: leader/torque of axis 2 is 50000 N\*m at step 4"):
+        finalize(finished)
+    assert not (finished / "meta.json").exists()
+    # an edited flat set whose checksums were recomputed to match
+    _poke(finished / "episodes" / "000002" / "leader" / "torque.memmap", 8 * 4 + 1, 0.5)
+    finalize(finished)
+    data = finished / "data" / "follower" / "pos.memmap"
+    _poke(data, 8 * (length_of(0) + 3) + 3, 3.5)  # episode 1, step 3, joint 4
+    meta = json.loads((finished / "meta.json").read_text())
+    meta["files"]["follower/pos.memmap"] = {"bytes": data.stat().st_size,
+                                            "sha256": hashlib.sha256(data.read_bytes()).hexdigest()}
+    (finished / "meta.json").write_text(json.dumps(meta))
+    with pytest.raises(DatasetError, match=r"follower/pos of axis 4 is 3.5 rad at step 3 of episode 1, outside"):
+        load_demos(finished)
 
 
 def test_writer_rejects_bad_index_info_duplicates_and_other_objects(tmp_path, cfg):

@@ -147,3 +147,33 @@ def test_cli_prints_the_port_and_stops_after_max_requests(run):
         proc.kill()
     np.testing.assert_allclose(got, local_rollout(load_policy(run), obs), rtol=0, atol=1e-6)
     assert "answered 3 of 3 requests" in proc.stderr.read()
+
+
+@pytest.mark.parametrize("args,message", [(["--port", "70000"], "not a UDP port"),
+                                          (["--lpf-tau", "-1"], "is not a number > 0"),
+                                          (["--max-requests", "1.5"], "is not an integer > 0"),
+                                          (["--idle-timeout", "nan"], "is not a number > 0"),
+                                          (["--period", "0.1"], "it needs --lpf-tau")])
+def test_cli_rejects_bad_arguments_with_usage_and_exit_code_2(run, args, message, capsys):
+    from ssm_imitation.serve import main
+
+    with pytest.raises(SystemExit) as e:
+        main([str(run), *args])
+    assert e.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_cli_stops_cleanly_on_ctrl_c(run):
+    import os
+    import signal
+    from pathlib import Path
+
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parent.parent)}
+    proc = subprocess.Popen([sys.executable, "-m", "ssm_imitation.serve", str(run)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        assert proc.stdout.readline().startswith(f"serving {run} on 127.0.0.1:")
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=20)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0 and "Traceback" not in err and "answered 0 of 0 requests" in err, err
