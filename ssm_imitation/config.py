@@ -13,6 +13,7 @@ from omegaconf import DictConfig, OmegaConf
 
 CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 PACKAGE_CONF_DIR = Path(__file__).resolve().parent / "conf"  # installed copy, when packaged
+SIM_DT_S = 0.002  # s, the MuJoCo step = the bilateral controller's period: no model period is shorter
 
 
 class ConfigError(ValueError):

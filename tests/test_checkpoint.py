@@ -15,11 +15,10 @@ import torch
 from safetensors.torch import load_file, safe_open, save_file
 
 from ssm_imitation import load_policy
-from ssm_imitation.config import compose
+from ssm_imitation.config import compose, resolved
 from ssm_imitation.train import CheckpointError
 from ssm_imitation.train import checkpoint as ckpt
 from ssm_imitation.train.checkpoint import MODEL_FILE, build_model, read_checkpoint, save_checkpoint
-from ssm_imitation.train.trainer import resolved
 
 ROOT = Path(__file__).resolve().parent.parent
 

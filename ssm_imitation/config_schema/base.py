@@ -11,14 +11,12 @@ from typing import Annotated, Any, NamedTuple
 from omegaconf import DictConfig, OmegaConf
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
-from ssm_imitation.config import conf_dir
+from ssm_imitation.config import SIM_DT_S, ConfigError, conf_dir
 from ssm_imitation.keys import N_AXES
 
-SIM_DT_S = 0.002  # s, the MuJoCo step the controller runs at: no model period is shorter
 
-
-class InvalidConfig(ValueError):
-    """A config that cannot run; `problems` holds one line per problem."""
+class InvalidConfig(ConfigError):
+    """A config that fails the schema; `problems` holds one line per problem."""
 
     def __init__(self, problems: list[str]):
         self.problems = list(problems)

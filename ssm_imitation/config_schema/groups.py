@@ -50,6 +50,8 @@ class Task(Group):
     max_duration: Positive  # s, episode limit
     max_steps: Count  # episode limit in model steps (interpolated)
     placement_noise: NonNegative  # m
+    trajectory_reference: bool  # closed loop: compare with the nearest test demonstration
+    stop_after_cycles: Count | None  # closed loop: up-down cycles, then still; null = no check
 
     @model_validator(mode="after")
     def _period_fits(self):

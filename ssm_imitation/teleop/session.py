@@ -21,6 +21,7 @@ import torch
 from omegaconf import DictConfig
 from tensordict import TensorDict
 
+from ssm_imitation.config import SIM_DT_S
 from ssm_imitation.keys import (
     DONE,
     EPISODE,
@@ -39,7 +40,7 @@ from ssm_imitation.seeding import derive_seed, numpy_rng
 from ssm_imitation.simulation import raw_model
 
 log = logging.getLogger("ssm_imitation.collect")
-SIM_DT = 0.002  # s, MuJoCo step = controller period (checked against the env's model)
+SIM_DT = SIM_DT_S  # s, MuJoCo step = controller period (checked against the env's model)
 BASE_BODY = "robot0_base"  # the arm's root body, in the env and in the bare leader model
 SITE = "gripper0_right_grip_site"  # the gripper site the plans place (between the pads)
 CORRECTIONS = ("yield", "realign")  # operator events that correct a felt contact
