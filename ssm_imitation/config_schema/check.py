@@ -109,7 +109,8 @@ def _schema_problems(schema: type[Group], value: dict, prefix: tuple[str, ...]) 
         cause = (err.get("ctx") or {}).get("error")
         if isinstance(cause, RuleError):
             names = [*names, *cause.key.split(".")]
-            problem_value, reason = cause.value, cause.reason
+            given = _lookup(value, names)  # as written, not as the schema converted it
+            problem_value, reason = (cause.value if given is ABSENT else given), cause.reason
         elif err["type"] == "extra_forbidden":
             names = [*names, str(err["loc"][len(names)])]
             problem_value = err["input"]
