@@ -15,7 +15,7 @@ from pydantic.fields import FieldInfo
 
 from ssm_imitation.config import conf_dir
 from ssm_imitation.config_schema.base import ABSENT, RULES, Dispatch, Group, InvalidConfig, Problem, RuleError, show
-from ssm_imitation.config_schema.groups import ENCODERS, GROUPS, Run
+from ssm_imitation.config_schema.groups import GROUPS, Run
 
 
 def validate_config(cfg, choices: Mapping | None = None, require: tuple[str, ...] = ("model",)) -> dict:
@@ -117,10 +117,10 @@ def _schema_problems(schema: type[Group], value: dict, prefix: tuple[str, ...]) 
             reason = f"unknown key; {'.'.join([*prefix, *names[:-1]])} has {', '.join(container.model_fields)}"
         else:
             problem_value = _lookup(value, names)
-            if err["type"] == "missing":
+            if isinstance(cause, ValueError) or field is None:  # a validator's own message
+                reason = str(cause) if cause is not None else err["msg"]
+            elif err["type"] == "missing":
                 reason = f"missing; must be {describe(owner.model_fields[field])}"
-            elif isinstance(cause, ValueError):
-                reason = str(cause)
             else:
                 reason = f"must be {describe(owner.model_fields[field])}"
         key = ".".join([*prefix, *names])
