@@ -237,8 +237,8 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(130) from None
     except (ValueError, OSError) as e:  # CheckpointError is a ValueError; OSError: the address cannot be bound
         raise SystemExit(f"error: {e}") from None
-    print(f"serving {args.run} on {server.address[0]}:{server.address[1]}", flush=True)
     try:
+        print(f"serving {args.run} on {server.address[0]}:{server.address[1]}", flush=True)
         server.serve(args.max_requests, args.idle_timeout)
     except KeyboardInterrupt:
         pass

@@ -100,13 +100,16 @@ def test_missing_values_and_unresolvable_interpolations_are_named():
     assert problems[0] == "train.lr: has no value (???); set it"
     assert problems[1].startswith("data.root: cannot be resolved:") and "SSM_NO_SUCH_VARIABLE" in problems[1]
     assert len(problems) == 2
-    assert config_problems(compose([]), {}) == ["model: missing; choose a model with +model=NAME (lstm, mamba, transformer)"]
+    models = ", ".join(MODELS)
+    assert config_problems(compose([]), {}) == [f"model: missing; choose a model with +model=NAME ({models})"]
     assert config_problems(compose([]), {}, require=()) == []  # collection needs no model
 
 
 def test_validate_config_returns_plain_resolved_data_or_raises():
-    data = validate_config(compose(["+model=mamba"]), {"model": "mamba"})
-    assert data["task"]["max_steps"] == 200 and data["model"]["a_init"]["value"] == -1.0
+    cfg = compose(["+model=mamba"])
+    data = validate_config(cfg, {"model": "mamba"})
+    assert data["task"]["max_steps"] == round(cfg.task.max_duration / cfg.task.control_period)
+    assert data["model"]["a_init"] == data["a_init"] and isinstance(data["model"]["a_init"], dict)
     with pytest.raises(InvalidConfig) as e:
         validate_config(compose(["+model=mamba", "seed=-1", "train.epochs=0"]), {"model": "mamba"})
     assert e.value.problems == ["train.epochs=0: must be an integer >= 1", "seed=-1: must be an integer >= 0"]

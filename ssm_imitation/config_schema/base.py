@@ -97,7 +97,9 @@ OpenUnit = Annotated[float, Field(gt=0, lt=1)]
 Period = Annotated[float, Field(ge=SIM_DT_S)]  # s, at least one simulation step
 XY = Annotated[list[float], Field(min_length=2, max_length=2)]  # m, on the table top, robot base frame
 Axes = Annotated[list[NonNegative], Field(min_length=N_AXES, max_length=N_AXES)]  # one per axis 1-7 + gripper
-Interval = Annotated[list[NonNegative], Field(min_length=2, max_length=2), AfterValidator(ordered)]
+Interval = Annotated[list[NonNegative], Field(min_length=2, max_length=2), AfterValidator(ordered)]  # [lo, hi]
+PositiveInterval = Annotated[list[Positive], Field(min_length=2, max_length=2), AfterValidator(ordered)]
+HalfRange = Annotated[list[NonNegative], Field(min_length=2, max_length=2)]  # [x, y] half-widths
 Name = Annotated[str, Field(min_length=1)]
 
 

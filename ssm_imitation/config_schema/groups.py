@@ -20,6 +20,7 @@ from ssm_imitation.config_schema.base import (
     Dispatch,
     Fraction,
     Group,
+    HalfRange,
     Index,
     Interval,
     Name,
@@ -27,6 +28,7 @@ from ssm_imitation.config_schema.base import (
     OpenUnit,
     Period,
     Positive,
+    PositiveInterval,
     Problem,
     RuleError,
     XY,
@@ -41,6 +43,34 @@ STAGES = ("collect", "train", "evaluate_offline", "evaluate_online", "report")  
 CAMERAS = ("frontview", "agentview", "sideview", "birdview", "robot0_robotview", "robot0_eye_in_hand")
 
 
+class NoScene(Group):
+    """The scene section of a task without objects: nothing varies."""
+
+
+class ObjectScene(Group):
+    """Per-trial scene variation of an object task (ssm_imitation/envs/scene.py); a missing key is nominal."""
+
+    object_offset_m: HalfRange | None = None  # [x, y] half-range (m) of the object's placement
+    target_offset_m: HalfRange | None = None  # [x, y] half-range (m) of the target's placement
+    target_height_m: Interval | None = None  # [lo, hi] (m) pad under the target
+    mass_scale: PositiveInterval | None = None  # [lo, hi] factor on the object's mass
+    friction_scale: PositiveInterval | None = None  # [lo, hi] factor on its sliding friction
+
+
+class CupScene(ObjectScene):
+    target: Literal["square", "tray"] | None = None  # a flat marker (default) or a tray with a rim
+
+
+class Scene(Group):
+    """conf/scene/*.yaml: one section per task (each task takes its own as task.scene)."""
+
+    name: Name
+    up_down_repetitive: NoScene
+    up_down_twice: NoScene
+    cup_placing: CupScene
+    case_loading: ObjectScene
+
+
 class Task(Group):
     """conf/task/*.yaml: keys every task has."""
 
@@ -49,7 +79,7 @@ class Task(Group):
     control_period: Period  # s, model period of the demonstrations and of training
     max_duration: Positive  # s, episode limit
     max_steps: Count  # episode limit in model steps (interpolated)
-    placement_noise: NonNegative  # m
+    scene: NoScene  # this task's section of the scene group
     trajectory_reference: bool  # closed loop: compare with the nearest test demonstration
     stop_after_cycles: Count | None  # closed loop: up-down cycles, then still; null = no check
 
@@ -62,12 +92,14 @@ class Task(Group):
 
 
 class ObjectTask(Task):
+    scene: ObjectScene
     object_pos: XY
     tilt_limit: Annotated[float, Field(gt=0, lt=1.5708)]  # rad
     release_angle: Positive  # rad, finger A opening counted as released
 
 
 class CupPlacingTask(ObjectTask):
+    scene: CupScene
     target_pos: XY
 
 
@@ -117,21 +149,30 @@ class Data(Group):
     root: Name  # path of the demonstration cache
 
 
+class Perturbation(Group):
+    rate_hz: NonNegative  # pushes per second of free-space motion; 0 = off
+    torque_nm: Axes  # N*m, peak push per axis
+    duration_s: Positive
+
+
 class Variation(Group):
-    time_scale: Fraction
-    segment_time: Fraction
+    time_cv: NonNegative  # coefficient of variation of the trial's timing factor
+    segment_cv: NonNegative  # of each segment's duration
+    profile_skew: Annotated[float, Field(ge=0, le=1)]  # +- warp of the speed profile (monotonic up to 1)
+    path_bow_m: NonNegative
     path_scale: NonNegative
+    pause_prob: Annotated[float, Field(ge=0, le=1)]
+    pause_s: Interval  # s
+    perturbation: Perturbation
 
 
 class Contact(Group):
     deviation_m: Positive
     dwell_s: NonNegative
-    pause_s: Interval
     backoff_m: NonNegative
     backoff_s: Positive
     max_retries: Index
     realign_noise_m: NonNegative
-    max_shift_m: NonNegative
 
 
 class Operator(Group):
@@ -219,6 +260,11 @@ class LSTMArgs(EncoderArgs):
     dropout: Fraction
 
 
+class ReplayArgs(EncoderArgs):
+    mode: Literal["demo", "mean"]  # one training demonstration, or their time-normalised mean
+    max_len: Count  # trajectory capacity (steps)
+
+
 class TransformerArgs(EncoderArgs):
     d_model: Count
     n_heads: Count
@@ -242,6 +288,7 @@ ENCODERS: dict[str, type[EncoderArgs]] = {
     "ssm_imitation.models.Mamba": MambaArgs,
     "ssm_imitation.models.LSTM": LSTMArgs,
     "ssm_imitation.models.Transformer": TransformerArgs,
+    "ssm_imitation.models.Replay": ReplayArgs,
 }
 
 
@@ -250,6 +297,7 @@ TASKS = {"UpDownRepetitive": Task, "UpDownTwice": Task, "CupPlacing": CupPlacing
 # Config group -> its schema.
 GROUPS: dict[str, type[Group] | Dispatch] = {
     "task": Dispatch("env_name", TASKS),
+    "scene": Scene,
     "window": Window,
     "a_init": AInit,
     "bilateral": Bilateral,
