@@ -70,4 +70,7 @@ def test_every_experiment_row_builds_its_encoder(group, row):
     OmegaConf.resolve(cfg)
     encoder = hydra.utils.instantiate(cfg.model)
     assert type(encoder).__name__.lower() == row.split("_")[0]
-    assert cfg.window.name == row.split("_")[1]
+    if isinstance(encoder, Replay):  # a calibration row: "replay_demo", "replay_mean"
+        assert encoder.mode == row.split("_")[1]
+    else:
+        assert cfg.window.name == row.split("_")[1]

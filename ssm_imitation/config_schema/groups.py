@@ -205,6 +205,15 @@ class Collect(Group):
         return self
 
 
+class Robust(Group):
+    """Closed-loop robustness measures (train.robust), the same for every encoder."""
+
+    input_noise_std: NonNegative  # normalised units, training passes only
+    channel_dropout: Fraction  # chance an input channel is hidden for a training sequence
+    output_margin: NonNegative | None  # share of each command's range; null = unbounded
+    input_clip: Positive | None  # normalised units; null = off
+
+
 class Train(Group):
     epochs: Count
     batch_size: Count  # demos per batch
@@ -215,6 +224,8 @@ class Train(Group):
     val_fraction: OpenUnit
     checkpoint_every: Count  # epochs
     num_threads: Count | None  # null = torch's default
+    seed: Index | None  # a training replicate's seed; null = the root seed
+    robust: Robust
 
 
 class Evaluate(Group):
