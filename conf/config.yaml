@@ -9,6 +9,7 @@ defaults:
   - collect: default
   - train: default
   - evaluate: default
+  - robust: none
   - _self_
   - scale: paper
 

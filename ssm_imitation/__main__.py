@@ -160,6 +160,23 @@ def _hydra_records(cfg: DictConfig) -> dict[str, str]:
             f"{HYDRA_RECORDS}/overrides.yaml": OmegaConf.to_yaml(HydraConfig.get().overrides.task)}
 
 
+def _run_study_job(cfg: DictConfig, hc) -> dict:
+    """One job of a study (`ssm_imitation.study`): its own config, in `<sweep dir>/<job name>`."""
+    from ssm_imitation.study import job_config, study_jobs
+
+    jobs = study_jobs(cfg.study)
+    index = int(cfg.study.job)
+    if not 0 <= index < len(jobs):
+        raise ConfigError(f"study.job={index}: study {cfg.study.name!r} has jobs 0..{len(jobs) - 1}")
+    job = jobs[index]
+    job_cfg, choices, overrides = job_config(job, list(hc.overrides.task))
+    run_dir = Path(hc.sweep.dir) / job.name
+    log.info("study %s job %d/%d: %s", cfg.study.name, index + 1, len(jobs), job.name)
+    records = {f"{HYDRA_RECORDS}/config.yaml": OmegaConf.to_yaml(job_cfg),
+               f"{HYDRA_RECORDS}/overrides.yaml": OmegaConf.to_yaml(overrides)}
+    return run(job_cfg, run_dir, choices, records=records)
+
+
 def _reject(run_dir: Path, lines: list[str]) -> None:
     """Print a rejected run's problems (one line each), remove the folder Hydra made for it if it
     holds nothing but the empty log Hydra opened in this process, and exit with code 2."""
@@ -179,6 +196,8 @@ def main(cfg: DictConfig) -> dict:
     hc = HydraConfig.get()
     run_dir = Path(hc.runtime.output_dir)
     try:
+        if cfg.get("study") is not None and cfg.study.get("job") is not None:
+            return _run_study_job(cfg, hc)
         return run(cfg, run_dir, dict(hc.runtime.choices), records=_hydra_records(cfg))
     except InvalidConfig as e:  # raised before anything heavy is imported: fast
         _reject(run_dir, e.problems)

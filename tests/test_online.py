@@ -108,6 +108,20 @@ def _up_down(n_cycles: int, hold_s: float, dt: float = 0.1, drift: float = 0.0) 
     return q
 
 
+def test_validation_test_and_demonstration_seeds_are_disjoint():
+    """The selection protocol looks only at validation trials: their seeds are neither test-trial
+    seeds nor any demonstration attempt's seed, for every task and root seed."""
+    from ssm_imitation.seeding import derive_seed
+
+    for seed in range(3):
+        for task in ("cup_placing", "case_loading"):
+            val, test = (set(trial_seeds(seed, task, 200, split)) for split in ("validation", "test"))
+            demos = {derive_seed(seed, "collect", i, a) for i in range(100) for a in range(5)}
+            assert len(val) == len(test) == 200 and not val & test and not (val | test) & demos
+    with pytest.raises(ValueError, match="evaluate.split"):
+        trial_seeds(0, "cup_placing", 1, "train")
+
+
 def test_envelope_exit_names_the_first_step_and_channel_outside():
     from ssm_imitation.evaluate.envelope import Envelope, channel_names
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import pytest
 import torch
+from omegaconf import OmegaConf
+from tensordict import TensorDict
 from synthetic_demos import write_synthetic_demos
 
 from ssm_imitation import load_policy
@@ -172,3 +174,60 @@ def test_offline_rmse_joins_angles_and_torques(trained, demos):
     for a, p, t in zip(m["rmse"]["per_trial"], m["rmse_pos_rad"]["per_trial"], m["rmse_torque_nm"]["per_trial"]):
         assert a == pytest.approx(((p**2 + t**2) / 2) ** 0.5, rel=1e-5)  # 8 angles + 8 torques
     assert m["rmse"]["std"] == pytest.approx(torch.tensor(m["rmse"]["per_trial"]).std().item(), rel=1e-5)
+
+
+def test_robustness_perturbations_only_in_training_passes(demos, tmp_path, monkeypatch):
+    """Input noise and channel dropout change the inputs of training batches only: validation
+    (model selection) and the offline RMSE see the demonstrations as recorded."""
+    cfg = tiny_cfg(tmp_path, "train.epochs=2", "robust=all", "train.robust.channel_dropout=0.5")
+    calls = []
+    real = trainer_mod.perturb_inputs
+    monkeypatch.setattr(trainer_mod, "perturb_inputs", lambda *a: calls.append(1) or real(*a))
+    val_inputs = []
+    real_val = trainer_mod.validation_loss
+
+    def spy_val(model, episodes, horizon):
+        val_inputs.append(torch.cat([ep[OBSERVATION] for ep in episodes]))
+        return real_val(model, episodes, horizon)
+
+    monkeypatch.setattr(trainer_mod, "validation_loss", spy_val)
+    result = fit(cfg, demos, tmp_path)
+    assert len(calls) == 2  # one batch per epoch (5 fitting demos, batches of 6)
+    assert all(torch.equal(x, val_inputs[0]) for x in val_inputs)  # the recorded inputs, every epoch
+
+    model = result.model
+    g = torch.Generator().manual_seed(0)
+    obs = torch.cat([ep[OBSERVATION] for ep in demos.episodes("train")])[None].expand(4, -1, -1)
+    rob = OmegaConf.create({"input_noise_std": 0.0, "channel_dropout": 0.0})
+    assert torch.equal(trainer_mod.perturb_inputs(model, obs, rob, g), obs)
+    rob.channel_dropout = 0.5
+    hidden = trainer_mod.perturb_inputs(model, obs, rob, g)
+    masked = (hidden == model.obs_mean).all(dim=1)  # [4, 16]: a channel hidden for the whole sequence
+    assert masked.any() and not masked.all() and torch.equal(hidden[~masked[:, None, :].expand_as(obs)],
+                                                             obs[~masked[:, None, :].expand_as(obs)])
+    rob.channel_dropout, rob.input_noise_std = 0.0, 0.1
+    noisy = trainer_mod.perturb_inputs(model, obs, rob, g)
+    ratio = ((noisy - obs) / model.obs_std).std()
+    assert 0.09 < float(ratio) < 0.11  # 0.1 in normalised units
+
+
+def test_output_bound_and_input_clip_hold_in_execution(demos, tmp_path):
+    """robust=bound: the checkpoint carries the bounds (the fitting demos' range + 10 %, inputs
+    within 4 stds); in eval mode (execution, offline evaluation) no command leaves them, whatever the
+    input; in training the network's output is not clipped."""
+    cfg = tiny_cfg(tmp_path, "train.epochs=1", "robust=bound")
+    result = fit(cfg, demos, tmp_path)
+    policy = load_policy(tmp_path)
+    targets = torch.cat([torch.cat([ep[LEADER, POS], ep[LEADER, TORQUE]], -1)[1:] for ep in demos.episodes("train")
+                         if int(ep["episode"][0]) in result.fit_episodes])
+    span = targets.max(0).values - targets.min(0).values
+    assert torch.allclose(policy.act_hi, targets.max(0).values + 0.1 * span)
+    assert float(policy.obs_clip) == 4.0
+    absurd = TensorDict({OBSERVATION: torch.full((3, 16), 1e3), IS_INIT: torch.ones(3, 1, dtype=torch.bool)}, [3])
+    for _ in range(5):
+        a = policy(absurd.clone())[ACTION]
+        assert bool(((a >= policy.act_lo) & (a <= policy.act_hi)).all())
+    policy.train()
+    with torch.no_grad():
+        raw = policy(absurd.clone())[ACTION]
+    assert not bool(((raw >= policy.act_lo) & (raw <= policy.act_hi)).all())  # unbounded while training

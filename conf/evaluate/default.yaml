@@ -1,5 +1,6 @@
 # Closed-loop evaluation.
 trials: 20
+split: test            # trial seeds: "test" (the reported trials) or "validation" (disjoint seeds, for choosing a configuration)
 control_period: null   # model period at execution (s); null = the task's
 lpf_tau: null          # first-order low-pass time constant on the policy output (s); null = off
 # --- on-line (closed loop), owned by evaluate/online.py

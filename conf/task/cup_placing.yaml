@@ -2,7 +2,7 @@
 name: cup_placing
 env_name: CupPlacing            # robosuite environment registered by ssm_imitation.envs
 control_period: 0.1       # model period of the demonstrations and of training (s)
-max_duration: 20.0        # episode limit (s)
+max_duration: 22.0        # episode limit (s)
 max_steps: ${ssm.steps:${task.max_duration},${task.control_period}}  # episode limit in model steps
 scene: ${scene.cup_placing}     # this task's section of the scene group (conf/scene/*.yaml): per-trial variation
 # Closed-loop metrics of the task (ssm_imitation.evaluate.online):

@@ -9,8 +9,4 @@ val_fraction: 0.17     # share of the training demos held out for model selectio
 checkpoint_every: 10   # epochs between resumable checkpoints (train_state.pt, model.safetensors)
 num_threads: 1         # torch CPU threads per run (these small models run fastest on 1; parallel runs do not fight); null = torch's default
 seed: null             # seed of the weights' initialisation and the batch order (a training replicate); null = the root seed
-robust:                # closed-loop robustness measures, the same for every encoder (README, "Closed-loop robustness")
-  input_noise_std: 0.0 # std of Gaussian noise on the normalised inputs in training passes (not validation, not execution); 0 = off
-  channel_dropout: 0.0 # chance that an input channel is hidden (set to the demos' mean) for a whole training sequence; 0 = off
-  output_margin: null  # at execution, bound each command to the fitting demos' [min, max] widened by this share of its range; null = off
-  input_clip: null     # at execution, clip the normalised inputs to +- this many stds; null = off
+# robust: the robustness measures, from the config group robust/ (conf/robust/*.yaml)

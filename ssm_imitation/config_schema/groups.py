@@ -230,6 +230,7 @@ class Train(Group):
 
 class Evaluate(Group):
     trials: Count
+    split: Literal["test", "validation"]  # trial seed stream
     control_period: Period | None  # s; null = the task's
     lpf_tau: Positive | None  # s; null = off
     batch: Count
@@ -306,6 +307,21 @@ ENCODERS: dict[str, type[EncoderArgs]] = {
 TASKS = {"UpDownRepetitive": Task, "UpDownTwice": Task, "CupPlacing": CupPlacingTask, "CaseLoading": CaseLoadingTask}
 
 # Config group -> its schema.
+class StudyBlock(Group):
+    name: Name
+    base: list[str] = []  # Hydra overrides of every run of the block
+    sweep: dict[str, list] = {}  # key -> values: every combination is a run
+
+
+class Study(Group):
+    """A study's job list (ssm_imitation/study.py)."""
+
+    name: Name  # its sweep folder's name
+    job: Index | None  # the job this Hydra job runs; null: none (set by the sweep)
+    jobs: Count  # how many jobs the sweeper runs (study.job=range(0, jobs)), = the blocks' runs
+    blocks: Annotated[list[StudyBlock], Field(min_length=1)]
+
+
 GROUPS: dict[str, type[Group] | Dispatch] = {
     "task": Dispatch("env_name", TASKS),
     "scene": Scene,
@@ -317,10 +333,22 @@ GROUPS: dict[str, type[Group] | Dispatch] = {
     "train": Train,
     "evaluate": Evaluate,
     "model": Dispatch("_target_", ENCODERS, consumed=True),
+    "study": Study,
 }
 
 
 # ---------------------------------------------------------------- rules between groups
+
+
+@rule("study")
+def _study_jobs(c: dict, choices: dict):
+    from ssm_imitation.study import study_jobs
+
+    n = len(study_jobs(c["study"]))
+    if c["study"]["jobs"] != n:
+        yield Problem("study.jobs", c["study"]["jobs"], f"must be {n}, the number of runs of study.blocks")
+    if c["study"]["job"] is not None and c["study"]["job"] >= n:
+        yield Problem("study.job", c["study"]["job"], f"must be < {n} (the study's runs)")
 
 
 @rule("model", "collect")

@@ -4,7 +4,9 @@ What the policy sees (`observation` [T, 16]: follower angles rad, then torques N
 control period) is compared, step by step, with the band the training demonstrations span around
 the same time: at step t the band is the min / max over the demos of their values within
 +- `tolerance_s` of t (the demos' timing varies), widened on each side by `margin` times the
-channel's range over all demos. A demo that has ended holds its last value. A trial that leaves
+channel's range over all demos plus three times its step-to-step noise (a channel that barely
+moves in the demos, a wrist torque, is not left by sensor noise alone). A demo that has ended
+holds its last value. A trial that leaves
 the band meets states no demonstration showed; the first step it does, and the channel, say where
 a closed-loop failure began.
 """
@@ -20,6 +22,7 @@ from scipy.ndimage import maximum_filter1d, minimum_filter1d
 AXIS_NAMES = ("J1", "J2", "J3", "J4", "J5", "J6", "J7", "grip")
 TOLERANCE_S = 1.0  # s, timing slack of the band
 MARGIN = 0.1  # widening of the band on each side, as a share of the channel's range over the demos
+NOISE_WIDTHS = 3.0  # and by this many times the channel's step-to-step noise (from second differences)
 
 
 def channel_names(obs_signals: Sequence[str]) -> list[str]:
@@ -47,7 +50,10 @@ class Envelope:
         span = 2 * int(round(tolerance_s / dt)) + 1
         lo = minimum_filter1d(held.min(0), span, axis=0, mode="nearest")
         hi = maximum_filter1d(held.max(0), span, axis=0, mode="nearest")
-        widen = margin * (held.max((0, 1)) - held.min((0, 1)))
+        # white noise of std s has second differences of std s * sqrt(6); smooth motion barely any
+        noise = np.median([np.std(np.diff(o, 2, axis=0), axis=0) / np.sqrt(6.0) for o in observations if len(o) > 3],
+                          axis=0)
+        widen = margin * (held.max((0, 1)) - held.min((0, 1))) + NOISE_WIDTHS * noise
         if len(names) != lo.shape[1]:
             raise ValueError(f"{len(names)} channel names for {lo.shape[1]} channels")
         return cls(lo - widen, hi + widen, float(dt), list(names))

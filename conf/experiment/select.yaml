@@ -1,0 +1,50 @@
+# @package _global_
+# The selection protocol (README, "Closed-loop robustness"): every encoder gets the same budget, a
+# grid of 8 candidates over its own width (x1, x2) and dropout (0, 0.25) and the shared robustness
+# measures (robust=none, all), on both object tasks; each candidate is judged by closed-loop
+# success on 10 *validation* trials (seeds disjoint from the test trials and the demonstrations).
+# A second block measures each robustness measure alone at the paper's width and dropout (its
+# effect). 96 runs:
+#   python -m ssm_imitation +experiment=select hydra/launcher=local_parallel    (or =slurm)
+#   python -m ssm_imitation.report multirun/select     (the choice per encoder and task)
+# Running it again resumes it: finished runs are not redone.
+hydra:
+  mode: MULTIRUN
+  sweep:
+    dir: multirun/${study.name}
+    subdir: .jobs/${hydra.job.num}  # Hydra's own job folders (logs); each run's folder is <sweep dir>/<job name>
+  sweeper:
+    params:
+      study.job: range(0,${study.jobs})
+evaluate:
+  split: validation
+  trials: 10
+study:
+  name: select
+  job: null
+  jobs: 96
+  blocks:
+    - name: mamba
+      base: [+model=mamba_paper, window=w20]
+      sweep: {task: [cup_placing, case_loading], model.d_model: [16, 32], model.dropout: [0.0, 0.25], robust: [none, all]}
+    - name: lstm
+      base: [+model=lstm, window=w20]
+      sweep: {task: [cup_placing, case_loading], model.hidden: [50, 100], model.dropout: [0.0, 0.25], robust: [none, all]}
+    - name: transformer_full
+      base: [+model=transformer, window=full, evaluate.lpf_tau=0.3]
+      sweep: {task: [cup_placing, case_loading], model.d_model: [32, 64], model.dropout: [0.0, 0.25], robust: [none, all]}
+    - name: transformer_w20
+      base: [+model=transformer, window=w20, evaluate.lpf_tau=0.3]
+      sweep: {task: [cup_placing, case_loading], model.d_model: [32, 64], model.dropout: [0.0, 0.25], robust: [none, all]}
+    - name: mamba_effect
+      base: [+model=mamba_paper, window=w20]
+      sweep: {task: [cup_placing, case_loading], robust: [noise, bound, dropout, dart]}
+    - name: lstm_effect
+      base: [+model=lstm, window=w20]
+      sweep: {task: [cup_placing, case_loading], robust: [noise, bound, dropout, dart]}
+    - name: transformer_full_effect
+      base: [+model=transformer, window=full, evaluate.lpf_tau=0.3]
+      sweep: {task: [cup_placing, case_loading], robust: [noise, bound, dropout, dart]}
+    - name: transformer_w20_effect
+      base: [+model=transformer, window=w20, evaluate.lpf_tau=0.3]
+      sweep: {task: [cup_placing, case_loading], robust: [noise, bound, dropout, dart]}

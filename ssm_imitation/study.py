@@ -1,0 +1,96 @@
+"""Studies: experiments made of many runs (the paper's analyses, the selection protocol).
+
+A study is the `study` node of an experiment config (conf/experiment/<name>.yaml):
+
+    study:
+      name: select          # its sweep folder is multirun/<name>: running it again resumes it
+      job: null             # set per Hydra job by the sweep (study.job=range(0, N))
+      blocks:               # the runs of a block: its `base` overrides and every combination of `sweep`
+        - name: mamba
+          base: [+model=mamba, window=w20]
+          sweep: {task: [cup_placing, case_loading], model.dropout: [0.0, 0.25]}
+
+`study_jobs(study)` lists the jobs in a fixed order as (name, overrides); the name (the block's
+and the swept values) is the job's run folder under the sweep folder. The experiment's sweeper
+runs `study.job=range(0, N)` with N the number of jobs (tests keep the two equal), so any Hydra
+launcher (joblib, Slurm) runs a study, and a killed study run again redoes no finished job (each
+run folder caches its stages).
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+from omegaconf import DictConfig, OmegaConf
+
+from ssm_imitation.config import ConfigError
+
+
+@dataclass(frozen=True)
+class Job:
+    name: str  # run folder name, unique in the study
+    overrides: tuple[str, ...]  # Hydra overrides of this run, added to the command line's
+
+
+def _value(v) -> str:
+    return "null" if v is None else str(v).lower() if isinstance(v, bool) else str(v)
+
+
+def _short(key: str) -> str:
+    """A swept key as it appears in a job name: its last part ("model.dropout" -> "dropout")."""
+    return key.lstrip("+~").split("/")[-1].split(".")[-1].split("@")[0]
+
+
+def study_jobs(study: Mapping | DictConfig) -> list[Job]:
+    """Every job of the study, in order (see the module docstring)."""
+    study = OmegaConf.to_container(study, resolve=True) if isinstance(study, DictConfig) else dict(study)
+    jobs: list[Job] = []
+    for block in study.get("blocks") or []:
+        base = list(block.get("base") or [])
+        sweep = dict(block.get("sweep") or {})
+        for values in itertools.product(*[list(v) for v in sweep.values()]) if sweep else [()]:
+            pairs = list(zip(sweep, values))
+            name = "-".join([block["name"], *(f"{_short(k)}={_value(v)}" for k, v in pairs)])
+            jobs.append(Job(name, tuple(base + [f"{k}={_value(v)}" for k, v in pairs])))
+    names = [j.name for j in jobs]
+    if len(set(names)) != len(names):
+        dup = sorted({n for n in names if names.count(n) > 1})
+        raise ConfigError(f"study {study.get('name')!r}: job names {dup[:3]} repeat; give the blocks distinct names")
+    return jobs
+
+
+def job_config(job: Job, command_line: Sequence[str]):
+    """The composed config of `job` and its group choices, from the command line's overrides (without
+    the sweep's `study.job` and Hydra's own) and the job's."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from ssm_imitation.config import conf_dir, register_resolvers
+
+    keep = [o for o in command_line if not o.split("=")[0].lstrip("+~").startswith(("study.job", "hydra"))]
+    overrides = [*keep, *job.overrides]
+    register_resolvers()
+    if GlobalHydra.instance().is_initialized():  # inside the Hydra app: its config search path
+        cfg = compose(config_name="config", overrides=overrides, return_hydra_config=True)
+    else:
+        with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
+            cfg = compose(config_name="config", overrides=overrides, return_hydra_config=True)
+    choices = dict(cfg.hydra.runtime.choices)
+    with _unlocked(cfg):
+        del cfg["hydra"]
+    return cfg, choices, overrides
+
+
+class _unlocked:
+    """Allow deleting keys of a struct config for a moment."""
+
+    def __init__(self, cfg):
+        self.cfg = cfg
+
+    def __enter__(self):
+        OmegaConf.set_struct(self.cfg, False)
+
+    def __exit__(self, *exc):
+        OmegaConf.set_struct(self.cfg, True)
