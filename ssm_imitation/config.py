@@ -37,10 +37,18 @@ def episode_steps(duration_s, period_s) -> int:
     return int(round(duration_s / period_s))
 
 
+def _study_jobs(blocks, only=None) -> int:
+    from ssm_imitation.study import count_jobs  # the study module imports this one
+
+    return count_jobs(blocks, only)
+
+
 def register_resolvers() -> None:
     """Register the `ssm.*` OmegaConf resolvers (idempotent)."""
     if not OmegaConf.has_resolver("ssm.steps"):
         OmegaConf.register_new_resolver("ssm.steps", episode_steps)
+    if not OmegaConf.has_resolver("ssm.study_jobs"):
+        OmegaConf.register_new_resolver("ssm.study_jobs", _study_jobs)
 
 
 def compose(overrides: list[str] | None = None, config_name: str = "config") -> DictConfig:

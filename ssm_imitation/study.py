@@ -4,17 +4,19 @@ A study is the `study` node of an experiment config (conf/experiment/<name>.yaml
 
     study:
       name: select          # its sweep folder is multirun/<name>: running it again resumes it
-      job: null             # set per Hydra job by the sweep (study.job=range(0, N))
-      blocks:               # the runs of a block: its `base` overrides and every combination of `sweep`
-        - name: mamba
+      job: null             # set per Hydra job by the sweep: study.job=range(0,${study.jobs})
+      only: null            # the names of the blocks to run; null = all
+      jobs: ${ssm.study_jobs:${study.blocks},${study.only}}   # how many (computed)
+      blocks:               # name -> the runs of a block: its `base` overrides and every combination of `sweep`
+        mamba:
           base: [+model=mamba, window=w20]
           sweep: {task: [cup_placing, case_loading], model.dropout: [0.0, 0.25]}
 
-`study_jobs(study)` lists the jobs in a fixed order as (name, overrides); the name (the block's
-and the swept values) is the job's run folder under the sweep folder. The experiment's sweeper
-runs `study.job=range(0, N)` with N the number of jobs (tests keep the two equal), so any Hydra
-launcher (joblib, Slurm) runs a study, and a killed study run again redoes no finished job (each
-run folder caches its stages).
+Blocks are a mapping, so an experiment can take another's with its defaults list and add its
+own. `study_jobs(study)` lists the jobs in a fixed order as (name, overrides); the name (the
+block's and the swept values) is the job's run folder under the sweep folder. Any Hydra launcher
+(joblib, Slurm) runs a study, and a killed study run again redoes no finished job (each run
+folder caches its stages).
 """
 
 from __future__ import annotations
@@ -46,19 +48,36 @@ def _short(key: str) -> str:
 def study_jobs(study: Mapping | DictConfig) -> list[Job]:
     """Every job of the study, in order (see the module docstring)."""
     study = OmegaConf.to_container(study, resolve=True) if isinstance(study, DictConfig) else dict(study)
+    return block_jobs(study.get("blocks") or {}, study.get("only"), study.get("name"))
+
+
+def block_jobs(blocks: Mapping, only: Sequence[str] | None = None, study: str | None = None) -> list[Job]:
+    """The jobs of `blocks` (name -> {base, sweep}), those of the blocks named in `only` (None: all)."""
+    if isinstance(blocks, DictConfig):
+        blocks = OmegaConf.to_container(blocks, resolve=True)
+    unknown = sorted(set(only or ()) - set(blocks))
+    if unknown:
+        raise ConfigError(f"study {study!r}: study.only names {unknown}, the blocks are {sorted(blocks)}")
     jobs: list[Job] = []
-    for block in study.get("blocks") or []:
-        base = list(block.get("base") or [])
-        sweep = dict(block.get("sweep") or {})
+    for block, spec in blocks.items():
+        if only is not None and block not in only:
+            continue
+        base = list((spec or {}).get("base") or [])
+        sweep = dict((spec or {}).get("sweep") or {})
         for values in itertools.product(*[list(v) for v in sweep.values()]) if sweep else [()]:
             pairs = list(zip(sweep, values))
-            name = "-".join([block["name"], *(f"{_short(k)}={_value(v)}" for k, v in pairs)])
+            name = "-".join([block, *(f"{_short(k)}={_value(v)}" for k, v in pairs)])
             jobs.append(Job(name, tuple(base + [f"{k}={_value(v)}" for k, v in pairs])))
     names = [j.name for j in jobs]
     if len(set(names)) != len(names):
         dup = sorted({n for n in names if names.count(n) > 1})
-        raise ConfigError(f"study {study.get('name')!r}: job names {dup[:3]} repeat; give the blocks distinct names")
+        raise ConfigError(f"study {study!r}: job names {dup[:3]} repeat; give the blocks distinct names")
     return jobs
+
+
+def count_jobs(blocks, only=None) -> int:
+    """The number of jobs of `blocks` (the `ssm.study_jobs` resolver: the sweep's range)."""
+    return len(block_jobs(blocks, None if only is None else list(only)))
 
 
 def job_config(job: Job, command_line: Sequence[str]):

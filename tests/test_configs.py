@@ -15,7 +15,8 @@ from ssm_imitation.models import LSTM, Mamba, Replay, Transformer
 
 GROUPS = sorted(d.name for d in conf_dir().iterdir() if d.is_dir() and d.name not in ("hydra", "experiment"))
 OPTIONS = [(g, p.stem) for g in GROUPS for p in sorted((conf_dir() / g).glob("*.yaml"))]
-MODELS = {"mamba": Mamba, "lstm": LSTM, "transformer": Transformer, "replay": Replay, "replay_mean": Replay}
+MODELS = {"mamba": Mamba, "mamba_paper": Mamba, "lstm": LSTM, "transformer": Transformer, "replay": Replay,
+          "replay_mean": Replay}
 
 
 def test_model_options_are_the_encoders():

@@ -4,7 +4,7 @@
 # measures (robust=none, all), on both object tasks; each candidate is judged by closed-loop
 # success on 10 *validation* trials (seeds disjoint from the test trials and the demonstrations).
 # A second block measures each robustness measure alone at the paper's width and dropout (its
-# effect). 96 runs:
+# effect). 96 runs (study.only=[mamba,mamba_effect] runs those blocks alone):
 #   python -m ssm_imitation +experiment=select hydra/launcher=local_parallel    (or =slurm)
 #   python -m ssm_imitation.report multirun/select     (the choice per encoder and task)
 # Running it again resumes it: finished runs are not redone.
@@ -22,29 +22,30 @@ evaluate:
 study:
   name: select
   job: null
-  jobs: 96
+  only: null
+  jobs: ${ssm.study_jobs:${study.blocks},${study.only}}
   blocks:
-    - name: mamba
+    mamba:
       base: [+model=mamba_paper, window=w20]
       sweep: {task: [cup_placing, case_loading], model.d_model: [16, 32], model.dropout: [0.0, 0.25], robust: [none, all]}
-    - name: lstm
+    lstm:
       base: [+model=lstm, window=w20]
       sweep: {task: [cup_placing, case_loading], model.hidden: [50, 100], model.dropout: [0.0, 0.25], robust: [none, all]}
-    - name: transformer_full
+    transformer_full:
       base: [+model=transformer, window=full, evaluate.lpf_tau=0.3]
       sweep: {task: [cup_placing, case_loading], model.d_model: [32, 64], model.dropout: [0.0, 0.25], robust: [none, all]}
-    - name: transformer_w20
+    transformer_w20:
       base: [+model=transformer, window=w20, evaluate.lpf_tau=0.3]
       sweep: {task: [cup_placing, case_loading], model.d_model: [32, 64], model.dropout: [0.0, 0.25], robust: [none, all]}
-    - name: mamba_effect
+    mamba_effect:
       base: [+model=mamba_paper, window=w20]
       sweep: {task: [cup_placing, case_loading], robust: [noise, bound, dropout, dart]}
-    - name: lstm_effect
+    lstm_effect:
       base: [+model=lstm, window=w20]
       sweep: {task: [cup_placing, case_loading], robust: [noise, bound, dropout, dart]}
-    - name: transformer_full_effect
+    transformer_full_effect:
       base: [+model=transformer, window=full, evaluate.lpf_tau=0.3]
       sweep: {task: [cup_placing, case_loading], robust: [noise, bound, dropout, dart]}
-    - name: transformer_w20_effect
+    transformer_w20_effect:
       base: [+model=transformer, window=w20, evaluate.lpf_tau=0.3]
       sweep: {task: [cup_placing, case_loading], robust: [noise, bound, dropout, dart]}

@@ -1,13 +1,16 @@
 # @package _global_
-# Paper Table II: closed-loop success over 20 trials on cup placing and case loading (14 runs).
-#   python -m ssm_imitation +experiment=table2 [hydra/launcher=local_parallel]
-#   python tools/sweep_report.py multirun/<date>
-# Rows are conf/experiment/table2_row/*: the paper's four, LSTM, and the two blind calibration
-# baselines (replay_demo, replay_mean), which the benchmark must fail. The 4x row retrains the same
-# (deterministic, same seed) Mamba and runs it at 25 ms.
-hydra:
-  mode: MULTIRUN
-  sweeper:
-    params:
-      +experiment/table2_row: transformer_full_lpf,transformer_w20_lpf,mamba_w20,mamba_w20_4x,lstm_w20,replay_demo,replay_mean
-      task: cup_placing,case_loading
+# Paper Table II over training seeds (README, "Closed-loop success"): closed-loop success over 20
+# test trials on cup placing and case loading, per training seed (train.seed, sweep_scale.seeds:
+# 0, 1, 2), for the paper's configurations (rows table2_row/mamba_w20, mamba_w20_4x,
+# transformer_full_lpf, transformer_w20_lpf; and LSTM), the configurations the selection protocol
+# chose (*_selected) and the blind calibration baselines (replay_demo, replay_mean). The demos and
+# the test trials are the same for every seed; the 4x row retrains the same Mamba and runs it at
+# 25 ms. 66 runs: the Table II blocks of +experiment=paper, in its sweep folder (what one of them
+# ran, the other does not run again):
+#   python -m ssm_imitation +experiment=table2 hydra/launcher=local_parallel
+#   python -m ssm_imitation.report multirun/paper
+defaults:
+  - paper
+  - _self_
+study:
+  only: [table2_paper, table2_selected, table2_baselines]

@@ -8,3 +8,6 @@ train:
   epochs: 10
 evaluate:
   trials: 2
+sweep_scale:
+  seeds: [0]   # one training seed in the studies
+  gmlp_n_train: 3  # training demos of the gated-MLP analysis (of the 5)

@@ -308,7 +308,6 @@ TASKS = {"UpDownRepetitive": Task, "UpDownTwice": Task, "CupPlacing": CupPlacing
 
 # Config group -> its schema.
 class StudyBlock(Group):
-    name: Name
     base: list[str] = []  # Hydra overrides of every run of the block
     sweep: dict[str, list] = {}  # key -> values: every combination is a run
 
@@ -318,8 +317,16 @@ class Study(Group):
 
     name: Name  # its sweep folder's name
     job: Index | None  # the job this Hydra job runs; null: none (set by the sweep)
+    only: list[Name] | None  # the blocks to run; null = all
     jobs: Count  # how many jobs the sweeper runs (study.job=range(0, jobs)), = the blocks' runs
-    blocks: Annotated[list[StudyBlock], Field(min_length=1)]
+    blocks: Annotated[dict[str, StudyBlock], Field(min_length=1)]
+
+
+class SweepScale(Group):
+    """What a study's size depends on (conf/scale/*.yaml)."""
+
+    seeds: Annotated[list[Index], Field(min_length=1), AfterValidator(unique)]  # training seeds
+    gmlp_n_train: Count  # training demos of the gated-MLP analysis
 
 
 GROUPS: dict[str, type[Group] | Dispatch] = {
@@ -334,6 +341,7 @@ GROUPS: dict[str, type[Group] | Dispatch] = {
     "evaluate": Evaluate,
     "model": Dispatch("_target_", ENCODERS, consumed=True),
     "study": Study,
+    "sweep_scale": SweepScale,
 }
 
 

@@ -1,5 +1,5 @@
 # @package _global_
-# Table I row: Mamba, w=20: chunks of 20 steps with carried state.
+# Table I row: Mamba (the paper's configuration), w=20: chunks of 20 steps with carried state.
 defaults:
-  - /model: mamba
+  - /model: mamba_paper
   - override /window: w20

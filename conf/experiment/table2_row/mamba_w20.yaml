@@ -1,5 +1,5 @@
 # @package _global_
-# Table II row: Mamba, w=20, no filter.
+# Table II row: Mamba (the paper's configuration), w=20, no filter.
 defaults:
-  - /model: mamba
+  - /model: mamba_paper
   - override /window: w20

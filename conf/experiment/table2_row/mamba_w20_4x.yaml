@@ -1,7 +1,7 @@
 # @package _global_
-# Table II row: Mamba, w=20, trained at 100 ms, executed at 25 ms ("4x speed").
+# Table II row: Mamba (the paper's configuration), w=20, trained at 100 ms, executed at 25 ms ("4x speed").
 defaults:
-  - /model: mamba
+  - /model: mamba_paper
   - override /window: w20
 evaluate:
   control_period: 0.025

@@ -1,0 +1,6 @@
+# @package _global_
+# Table II row: lstm, the configuration the selection protocol chose (+experiment=select; README,
+# "Closed-loop robustness"). The values are those of multirun/select's report.
+defaults:
+  - /model: lstm
+  - override /window: w20
