@@ -1,19 +1,22 @@
-"""Closed-loop stability of a policy with the bilateral controller: the loop gains per channel.
+"""Closed-loop stability of a policy with the bilateral controller: loop gains and spectral radius.
 
 Under autonomous execution the policy's command (leader angles and torques) comes back one control
 period later as the follower's observation: the 4-channel controller makes the follower's angle
 follow the commanded angle (theta_f -> theta_l) and, in contact, its reaction torque oppose the
-commanded torque (tau_f -> -tau_l). Linearised, the loop over one period is
+commanded torque (tau_f -> -tau_l). Linearised over one period, with P = diag(+1 on the 8 angles,
+-1 on the 8 torques) standing for the controller and the follower:
 
-    o_{t+1} = P J_t o_t,    J_t = d action_t / d observation_t (the policy, physical units),
-    P = diag(+1 on the 8 angles, -1 on the 8 torques) (the controller and the follower)
+- channel gains: (P J)_ii with J = d action / d observation (physical units) at the step: through
+  the angle channel of axis i d theta_l,i / d theta_f,i, through the torque channel
+  -d tau_l,i / d tau_f,i: how much of a disturbance the policy passes on at once;
+- the closed loop: x_{t+1} = F(x_t) with x = (the policy's state, the observation); its Jacobian's
+  spectral radius above 1 means a disturbance grows from period to period (commands that run
+  away, a grasp that shakes open), below 1 that it dies out (the memory included: a policy that
+  extrapolates the follower's velocity has channel gains above 1 and may still be stable).
 
-so the gain through the angle channel of axis i is (P J)_ii = d theta_l,i / d theta_f,i and through
-the torque channel -d tau_l,i / d tau_f,i; a loop whose matrix P J has a spectral radius above 1
-amplifies a disturbance from period to period (commands that run away, a grasp that shakes open).
-J_t is taken by central finite differences (+- `eps` of each input's std) at every step of the
-test demonstrations, the policy's state carried along the recorded inputs (the executed policy:
-an LPF, if any, is part of it). Needs the default observation [pos, torque].
+Both are taken by central finite differences (+- `eps` of each input's std, +- `state_eps` of each
+state value) along the test demonstrations, the policy's state carried over the recorded inputs
+(the executed policy: an LPF, if any, is part of it). Needs the default observation [pos, torque].
 
     python -m ssm_imitation.evaluate.stability RUN_FOLDER [RUN_FOLDER ...] [--out stability.png]
 """
@@ -31,17 +34,19 @@ PLANT = np.concatenate([np.ones(N_AXES), -np.ones(N_AXES)])  # follower response
 EPS = 0.01  # finite-difference step, share of each input's std
 
 
-def step_jacobians(policy, encoder, observations: np.ndarray, eps: float = EPS) -> np.ndarray:
-    """J_t [T, 16, 16] (d action / d observation, physical units) along one demo's inputs [T, 16]."""
+def step_jacobians(policy, encoder, observations: np.ndarray, eps: float = EPS, every: int = 1) -> np.ndarray:
+    """J_t [T', 16, 16] (d action / d observation, physical units) at every `every`-th step of one
+    demo's inputs [T, 16] (the state carried over every step)."""
     n_in = observations.shape[1]
     step = eps * encoder.obs_std.double().numpy()
     keys = state_keys(policy)
     state: dict = {}
-    jac = np.empty((len(observations), encoder.act_dim, n_in))
+    jac = []
     with torch.no_grad():
         for t, o in enumerate(observations):
-            rows = np.repeat(o[None], 2 * n_in + 1, 0)
-            for i in range(n_in):
+            probe = t % every == 0
+            rows = np.repeat(o[None], 2 * n_in + 1 if probe else 1, 0)
+            for i in range(n_in if probe else 0):
                 rows[1 + i, i] += step[i]
                 rows[1 + n_in + i, i] -= step[i]
             b = rows.shape[0]
@@ -50,32 +55,87 @@ def step_jacobians(policy, encoder, observations: np.ndarray, eps: float = EPS) 
             for k, v in state.items():
                 td[k] = v.expand(b, *v.shape[1:])
             out = policy(td)
-            a = out[ACTION].double().numpy()
-            jac[t] = ((a[1:1 + n_in] - a[1 + n_in:]) / (2 * step[:, None])).T
+            if probe:
+                a = out[ACTION].double().numpy()
+                jac.append(((a[1:1 + n_in] - a[1 + n_in:]) / (2 * step[:, None])).T)
             state = {k: out[NEXT, k][:1].clone() for k in keys}
-    return jac
+    return np.array(jac)
 
 
-def loop_gains(policy, encoder, episodes: list[np.ndarray], eps: float = EPS) -> dict:
-    """The loop gains along `episodes` (test-demo inputs [T_i, 16]): per step the spectral radius of
-    P J and the diagonal gains of the angle and torque channels; summarised as medians (over all
-    steps), the 90th percentile of the radius and the share of steps whose radius exceeds 1."""
+def _flat_state(td, keys) -> tuple[list, np.ndarray]:
+    """The float state tensors of row 0 as one vector, and their (key, shape) layout."""
+    layout, parts = [], []
+    for k in keys:
+        v = td[k][0]
+        if v.is_floating_point():
+            layout.append((k, tuple(v.shape)))
+            parts.append(v.double().reshape(-1).numpy())
+    return layout, np.concatenate(parts) if parts else np.zeros(0)
+
+
+def closed_loop_radius(policy, encoder, observations: np.ndarray, every: int = 10, eps: float = EPS,
+                       state_eps: float = 1e-3) -> list[float]:
+    """Spectral radius of the linearised closed loop x_{t+1} = F(x_t), x = (float state, observation),
+    at every `every`-th step of one demo's inputs [T, 16] (see the module docstring)."""
+    keys = state_keys(policy)
+    h_obs = eps * encoder.obs_std.double().numpy()
+    state: dict = {}
+    radii = []
+    with torch.no_grad():
+        for t, o in enumerate(observations):
+            base = TensorDict({OBSERVATION: torch.as_tensor(o[None], dtype=encoder.float_dtype),
+                               IS_INIT: torch.full((1, 1), t == 0)}, [1])
+            for k, v in state.items():
+                base[k] = v
+            if t % every == 0 and t > 0:
+                radii.append(_radius_at(policy, encoder, base, keys, h_obs, state_eps))
+            out = policy(base.clone())
+            state = {k: out[NEXT, k].clone() for k in keys}
+    return radii
+
+
+def _radius_at(policy, encoder, base, keys, h_obs, state_eps) -> float:
+    layout, s0 = _flat_state(base, keys)
+    o0 = base[OBSERVATION][0].double().numpy()
+    n_s, n_o = len(s0), len(o0)
+    n = n_s + n_o
+    steps = np.concatenate([np.full(n_s, state_eps) * np.maximum(1.0, np.abs(s0)), h_obs])
+    rows = 2 * n
+    td = base.expand(rows).clone()
+    x = np.repeat(np.concatenate([s0, o0])[None], rows, 0)
+    idx = np.arange(n)
+    x[idx, idx] += steps
+    x[n + idx, idx] -= steps
+    td[OBSERVATION] = torch.as_tensor(x[:, n_s:], dtype=encoder.float_dtype)
+    at = 0
+    for k, shape in layout:
+        size = int(np.prod(shape))
+        td[k] = torch.as_tensor(x[:, at:at + size].reshape(rows, *shape), dtype=td[k].dtype)
+        at += size
+    out = policy(td)
+    nxt = np.concatenate([out[NEXT, k].double().reshape(rows, -1).numpy() for k, _ in layout] +
+                         [PLANT * out[ACTION].double().numpy()], axis=1)
+    jac = ((nxt[:n] - nxt[n:]) / (2 * steps)).T  # [n, n]: d F_i / d x_j
+    return float(torch.linalg.eigvals(torch.from_numpy(jac)).abs().max())
+
+
+def loop_gains(policy, encoder, episodes: list[np.ndarray], eps: float = EPS, every: int = 10) -> dict:
+    """The loop gains along `episodes` (test-demo inputs [T_i, 16]), probed at every `every`-th step:
+    the median channel gains of the angle and torque channels and the closed loop's spectral radius
+    (median, 90th percentile, share of probed steps above 1; the trace over the first demo)."""
     if encoder.obs_dim != 2 * N_AXES or encoder.act_dim != 2 * N_AXES:
         raise ValueError("the loop gains need the default observation [pos, torque] and action [pos, torque]")
-    rho, diag = [], []
-    for obs in episodes:
-        for j in step_jacobians(policy, encoder, obs, eps):
-            m = PLANT[:, None] * j
-            rho.append(float(np.abs(np.linalg.eigvals(m)).max()))
-            diag.append(np.diag(m))
-    rho, diag = np.array(rho), np.array(diag)
+    diag = np.array([np.diag(PLANT[:, None] * j) for obs in episodes
+                     for j in step_jacobians(policy, encoder, obs, eps, every)])
+    traces = [closed_loop_radius(policy, encoder, obs, every, eps) for obs in episodes]
+    rho = np.concatenate(traces)
     med = np.median(diag, axis=0)
     return {"spectral_radius_median": float(np.median(rho)), "spectral_radius_p90": float(np.percentile(rho, 90)),
             "share_unstable": float(np.mean(rho > 1.0)),
             "angle_gain_median": med[:N_AXES].tolist(), "torque_gain_median": med[N_AXES:].tolist(),
             "angle_gain_max_axis": float(np.abs(med[:N_AXES]).max()),
-            "torque_gain_max_axis": float(np.abs(med[N_AXES:]).max()), "steps": int(len(rho)),
-            "trace_radius": rho[: len(episodes[0])].tolist()}
+            "torque_gain_max_axis": float(np.abs(med[N_AXES:]).max()), "points": int(len(rho)),
+            "trace_radius": traces[0]}
 
 
 def plot_loop_gains(path, runs: dict[str, dict]) -> None:
@@ -89,12 +149,13 @@ def plot_loop_gains(path, runs: dict[str, dict]) -> None:
 
     fig, axes = plt.subplots(1, 3, figsize=(15, 3.8))
     for (label, g), colour in zip(runs.items(), plt.cm.tab10.colors):
-        axes[0].plot(np.arange(len(g["trace_radius"])) * 0.1, g["trace_radius"], color=colour, lw=1.0, label=label)
+        axes[0].plot((np.arange(len(g["trace_radius"])) + 1) * 10 * 0.1, g["trace_radius"], "o-", ms=3, color=colour,
+                     lw=1.0, label=label)
         axes[1].plot(range(1, N_AXES + 1), g["angle_gain_median"], "o-", color=colour, label=label)
         axes[2].plot(range(1, N_AXES + 1), g["torque_gain_median"], "o-", color=colour, label=label)
     axes[0].axhline(1.0, color="k", ls=":", lw=1)
-    axes[0].set(xlabel="time in the first test demo (s)", ylabel="spectral radius of P J", yscale="log",
-                title="loop gain per control period")
+    axes[0].set(xlabel="time in the first test demo (s)", ylabel="spectral radius", yscale="log",
+                title="closed loop (policy state + observation)")
     for ax, what in ((axes[1], "angle"), (axes[2], "torque")):
         ax.axhline(1.0, color="k", ls=":", lw=1)
         ax.axhline(-1.0, color="k", ls=":", lw=1)

@@ -1,0 +1,62 @@
+"""The loop-gain analysis: it finds the gain of a known linear policy and the radius of its loop."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from ssm_imitation.evaluate.stability import PLANT, loop_gains
+from ssm_imitation.models import Mamba
+from ssm_imitation.models.base import Encoder
+from ssm_imitation.policy import make_policy
+
+
+class Linear(Encoder):
+    """action = gain * observation (physical units, no state): its loop is P * gain."""
+
+    carries_state = False
+
+    def __init__(self, gain: np.ndarray):
+        super().__init__(16, 16)
+        self.gain = torch.as_tensor(gain, dtype=torch.float32)
+
+    def state_spec(self):
+        return {}
+
+    def _sequence(self, x, reset, state):
+        return x * self.gain, {}
+
+
+def _inputs(n=40):
+    t = np.arange(n)[:, None] * 0.1
+    return [np.sin(t + np.arange(16)) * 0.3]
+
+
+@pytest.mark.parametrize("g", [0.5, 1.2])
+def test_gains_and_radius_of_a_linear_policy(g):
+    gain = np.full(16, g)
+    gain[3] = 0.2  # axis 4's angle passes on less
+    enc = Linear(gain).eval()
+    out = loop_gains(make_policy(enc), enc, _inputs())
+    np.testing.assert_allclose(out["angle_gain_median"], gain[:8] * PLANT[:8], rtol=1e-4)
+    np.testing.assert_allclose(out["torque_gain_median"], gain[8:] * PLANT[8:], rtol=1e-4)
+    assert out["spectral_radius_median"] == pytest.approx(g, rel=1e-4)
+    assert out["share_unstable"] == (1.0 if g > 1 else 0.0)
+
+
+def test_a_low_pass_filter_is_part_of_the_loop():
+    """The filter's state enters the closed loop: gain 1.2 behind a 0.3 s LPF at 100 ms. With the
+    filtered command y fed back as the next angle, y' = a y + (1 - a) 1.2 y: radius a + 1.2 (1 - a),
+    above 1 but far below 1.2 (the filter slows the runaway, it does not stop it)."""
+    enc = Linear(np.full(16, 1.2)).eval()
+    out = loop_gains(make_policy(enc, 0.3, 0.1), enc, _inputs())
+    a = np.exp(-0.1 / 0.3)
+    assert out["spectral_radius_median"] == pytest.approx(a + (1 - a) * 1.2, rel=1e-4)
+
+
+def test_a_recurrent_encoder_has_its_state_in_the_loop():
+    torch.manual_seed(0)
+    enc = Mamba().eval()
+    out = loop_gains(make_policy(enc), enc, _inputs(30))
+    assert out["points"] == 2 and np.isfinite(out["spectral_radius_median"]) and out["spectral_radius_median"] > 0
