@@ -160,16 +160,31 @@ def _hydra_records(cfg: DictConfig) -> dict[str, str]:
             f"{HYDRA_RECORDS}/overrides.yaml": OmegaConf.to_yaml(HydraConfig.get().overrides.task)}
 
 
+def _job_config(overrides: list[str]) -> tuple[DictConfig, dict]:
+    """A study job's composed config (no hydra node) and its group choices, inside the running app."""
+    from hydra import compose
+
+    cfg = compose(config_name="config", overrides=overrides, return_hydra_config=True)
+    choices = dict(cfg.hydra.runtime.choices)
+    OmegaConf.set_struct(cfg, False)
+    del cfg["hydra"]
+    OmegaConf.set_struct(cfg, True)
+    return cfg, choices
+
+
 def _run_study_job(cfg: DictConfig, hc) -> dict:
-    """One job of a study (`ssm_imitation.study`): its own config, in `<sweep dir>/<job name>`."""
-    from ssm_imitation.study import job_config, study_jobs
+    """One job of a study (`ssm_imitation.study`): its own config, composed from the command line's
+    overrides (without the sweep's `study.job` and Hydra's) and the job's, in `<sweep dir>/<job name>`."""
+    from ssm_imitation.study import study_jobs
 
     jobs = study_jobs(cfg.study)
     index = int(cfg.study.job)
     if not 0 <= index < len(jobs):
         raise ConfigError(f"study.job={index}: study {cfg.study.name!r} has jobs 0..{len(jobs) - 1}")
     job = jobs[index]
-    job_cfg, choices, overrides = job_config(job, list(hc.overrides.task))
+    keep = [o for o in hc.overrides.task if not o.split("=")[0].lstrip("+~").startswith(("study.job", "hydra"))]
+    overrides = [*keep, *job.overrides]
+    job_cfg, choices = _job_config(overrides)
     run_dir = Path(hc.sweep.dir) / job.name
     log.info("study %s job %d/%d: %s", cfg.study.name, index + 1, len(jobs), job.name)
     records = {f"{HYDRA_RECORDS}/config.yaml": OmegaConf.to_yaml(job_cfg),

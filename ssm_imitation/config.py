@@ -11,13 +11,11 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
+from ssm_imitation.errors import ConfigError  # noqa: F401  (the config layer's error, imported from here)
+
 CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 PACKAGE_CONF_DIR = Path(__file__).resolve().parent / "conf"  # installed copy, when packaged
 SIM_DT_S = 0.002  # s, the MuJoCo step = the bilateral controller's period: no model period is shorter
-
-
-class ConfigError(ValueError):
-    """A config that cannot run; the message names the problem and the way out."""
 
 
 def conf_dir() -> Path:

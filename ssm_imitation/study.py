@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 from omegaconf import DictConfig, OmegaConf
 
-from ssm_imitation.config import ConfigError
+from ssm_imitation.errors import ConfigError
 
 
 @dataclass(frozen=True)
@@ -78,38 +78,3 @@ def block_jobs(blocks: Mapping, only: Sequence[str] | None = None, study: str | 
 def count_jobs(blocks, only=None) -> int:
     """The number of jobs of `blocks` (the `ssm.study_jobs` resolver: the sweep's range)."""
     return len(block_jobs(blocks, None if only is None else list(only)))
-
-
-def job_config(job: Job, command_line: Sequence[str]):
-    """The composed config of `job` and its group choices, from the command line's overrides (without
-    the sweep's `study.job` and Hydra's own) and the job's."""
-    from hydra import compose, initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
-
-    from ssm_imitation.config import conf_dir, register_resolvers
-
-    keep = [o for o in command_line if not o.split("=")[0].lstrip("+~").startswith(("study.job", "hydra"))]
-    overrides = [*keep, *job.overrides]
-    register_resolvers()
-    if GlobalHydra.instance().is_initialized():  # inside the Hydra app: its config search path
-        cfg = compose(config_name="config", overrides=overrides, return_hydra_config=True)
-    else:
-        with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
-            cfg = compose(config_name="config", overrides=overrides, return_hydra_config=True)
-    choices = dict(cfg.hydra.runtime.choices)
-    with _unlocked(cfg):
-        del cfg["hydra"]
-    return cfg, choices, overrides
-
-
-class _unlocked:
-    """Allow deleting keys of a struct config for a moment."""
-
-    def __init__(self, cfg):
-        self.cfg = cfg
-
-    def __enter__(self):
-        OmegaConf.set_struct(self.cfg, False)
-
-    def __exit__(self, *exc):
-        OmegaConf.set_struct(self.cfg, True)

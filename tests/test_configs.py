@@ -73,5 +73,6 @@ def test_every_experiment_row_builds_its_encoder(group, row):
     assert type(encoder).__name__.lower() == row.split("_")[0]
     if isinstance(encoder, Replay):  # a calibration row: "replay_demo", "replay_mean"
         assert encoder.mode == row.split("_")[1]
-    else:
-        assert cfg.window.name == row.split("_")[1]
+    else:  # "<model>_<window>[_...]" or "<model>_selected" (w20)
+        part = row.split("_")[1]
+        assert cfg.window.name == ("w20" if part == "selected" else part)

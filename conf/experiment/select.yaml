@@ -4,7 +4,7 @@
 # measures (robust=none, all), on both object tasks; each candidate is judged by closed-loop
 # success on 10 *validation* trials (seeds disjoint from the test trials and the demonstrations).
 # A second block measures each robustness measure alone at the paper's width and dropout (its
-# effect). 96 runs (study.only=[mamba,mamba_effect] runs those blocks alone):
+# effect). 104 runs (study.only=[mamba,mamba_effect] runs those blocks alone):
 #   python -m ssm_imitation +experiment=select hydra/launcher=local_parallel    (or =slurm)
 #   python -m ssm_imitation.report multirun/select     (the choice per encoder and task)
 # Running it again resumes it: finished runs are not redone.
@@ -39,13 +39,13 @@ study:
       sweep: {task: [cup_placing, case_loading], model.d_model: [32, 64], model.dropout: [0.0, 0.25], robust: [none, all]}
     mamba_effect:
       base: [+model=mamba_paper, window=w20]
-      sweep: {task: [cup_placing, case_loading], robust: [noise, bound, dropout, dart]}
+      sweep: {task: [cup_placing, case_loading], robust: [noise, bound, dropout, dart, feedback]}
     lstm_effect:
       base: [+model=lstm, window=w20]
-      sweep: {task: [cup_placing, case_loading], robust: [noise, bound, dropout, dart]}
+      sweep: {task: [cup_placing, case_loading], robust: [noise, bound, dropout, dart, feedback]}
     transformer_full_effect:
       base: [+model=transformer, window=full, evaluate.lpf_tau=0.3]
-      sweep: {task: [cup_placing, case_loading], robust: [noise, bound, dropout, dart]}
+      sweep: {task: [cup_placing, case_loading], robust: [noise, bound, dropout, dart, feedback]}
     transformer_w20_effect:
       base: [+model=transformer, window=w20, evaluate.lpf_tau=0.3]
-      sweep: {task: [cup_placing, case_loading], robust: [noise, bound, dropout, dart]}
+      sweep: {task: [cup_placing, case_loading], robust: [noise, bound, dropout, dart, feedback]}

@@ -4,6 +4,9 @@
 #                                 (not in validation, not at execution); 0 = off
 #   train.robust.channel_dropout  chance that an input channel is hidden (set to the demos' mean) for
 #                                 a whole training sequence; 0 = off
+#   train.robust.self_feedback    a share of the training steps whose follower arm-angle inputs are the model's
+#                                 own prediction of the step before (a second pass): it learns from its own
+#                                 errors as the closed loop feeds them back; 0 = off
 #   train.robust.output_margin    at execution, each command bounded to the fitting demos' [min, max]
 #                                 widened by this share of its range; null = off
 #   train.robust.input_clip       at execution, the normalised inputs clipped to +- this many stds; null = off
@@ -13,6 +16,7 @@
 train:
   robust:
     input_noise_std: 0.0
+    self_feedback: 0.0
     channel_dropout: 0.1
     output_margin: null
     input_clip: null

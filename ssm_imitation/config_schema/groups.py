@@ -210,6 +210,7 @@ class Robust(Group):
 
     input_noise_std: NonNegative  # normalised units, training passes only
     channel_dropout: Fraction  # chance an input channel is hidden for a training sequence
+    self_feedback: Annotated[float, Field(ge=0, le=1)]  # share of steps whose arm-angle inputs are the model's own predictions
     output_margin: NonNegative | None  # share of each command's range; null = unbounded
     input_clip: Positive | None  # normalised units; null = off
 

@@ -8,27 +8,13 @@ design, which is not vibration.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from statistics import NormalDist
 
 import numpy as np
 
 from ssm_imitation.keys import FAILURE_KINDS
+from ssm_imitation.report.stats import wilson_interval  # noqa: F401  (the closed-loop stage's interval)
 
 ARM = slice(0, 7)  # arm joints 1-7 of the 8 axes
-
-
-def wilson_interval(successes: int, trials: int, confidence: float = 0.95) -> tuple[float, float]:
-    """Wilson score interval (lower, upper) of a success rate from `successes` out of `trials`."""
-    if trials <= 0 or not 0 <= successes <= trials:
-        raise ValueError(f"need 0 <= successes <= trials and trials > 0, got {successes}/{trials}")
-    if not 0.0 < confidence < 1.0:
-        raise ValueError(f"confidence must be in (0, 1), got {confidence}")
-    z = NormalDist().inv_cdf(0.5 + confidence / 2.0)
-    p = successes / trials
-    denom = 1.0 + z * z / trials
-    centre = (p + z * z / (2 * trials)) / denom
-    half = z * np.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def failure_tally(kinds: list[str | None]) -> dict[str, int]:

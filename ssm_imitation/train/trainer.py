@@ -148,9 +148,15 @@ def _train_epoch(model, optimizer, fit, tc, chunk: int | None, gen: torch.Genera
             mask = batch.mask[:, s:s + step]
             if not mask.any():  # masks are prefixes: nothing valid beyond this chunk either
                 break
-            out = run_sequence(model, batch.obs[:, s:s + step], batch.is_init[:, s:s + step], state)
+            obs, init = batch.obs[:, s:s + step], batch.is_init[:, s:s + step]
+            out = run_sequence(model, obs, init, state)
             se = _squared_error(model, out[ACTION], batch.target[:, s:s + step], mask)
             n = int(mask.sum()) * batch.target.shape[-1]
+            if float(tc.robust.self_feedback) > 0:  # the same targets from inputs that carry its own predictions
+                fed = feed_back(obs, out[ACTION].detach(), float(tc.robust.self_feedback), int(tc.horizon), gen)
+                se = se + _squared_error(model, run_sequence(model, fed, init, state)[ACTION],
+                                         batch.target[:, s:s + step], mask)
+                n *= 2
             optimizer.zero_grad(set_to_none=True)
             (se / n).backward()
             se = se.detach()
@@ -175,6 +181,22 @@ def perturb_inputs(model, obs: torch.Tensor, robust: DictConfig, gen: torch.Gene
         hidden = torch.rand(obs.shape[0], 1, obs.shape[2], generator=gen) < drop
         obs = torch.where(hidden, model.obs_mean.expand_as(obs), obs)
     return obs
+
+
+ARM_ANGLES = slice(0, 7)  # observation / action channels of the arm's joint angles (rad)
+
+
+def feed_back(obs: torch.Tensor, predicted: torch.Tensor, share: float, horizon: int,
+              gen: torch.Generator) -> torch.Tensor:
+    """Inputs [B, T, obs] whose follower arm angles at step t + horizon are, at a share `share` of
+    the steps, the model's own prediction of the leader angles made at step t (`predicted`
+    [B, T, act], physical): under the bilateral controller the follower goes where the command
+    goes, so this is what the policy will see of its own errors in closed loop. The gripper
+    (held by the object when grasping) and the torques keep their recorded values."""
+    fed = obs.clone()
+    use = torch.rand(obs.shape[0], obs.shape[1] - horizon, 1, generator=gen) < share
+    fed[:, horizon:, ARM_ANGLES] = torch.where(use, predicted[:, :-horizon, ARM_ANGLES], obs[:, horizon:, ARM_ANGLES])
+    return fed
 
 
 def execution_bounds(model, fit, horizon: int, robust: DictConfig) -> None:

@@ -1,0 +1,109 @@
+"""The selection protocol's report: each encoder's candidates on the validation trials, its choice,
+and the effect of each robustness measure alone.
+
+`write_selection_report(sweep_dir)` reads a `+experiment=select` sweep folder and writes
+`report/selection.md`. The choice per encoder: the candidate with the most validation successes
+over both tasks; a tie goes to the lower mean best validation loss (demonstrations held out of
+training). No test trial is read.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from ssm_imitation.data.atomic import atomic_write_text
+from ssm_imitation.report.study_runs import StudyRun, load_runs
+
+ENCODERS = ("mamba", "lstm", "transformer_full", "transformer_w20")
+WIDTH = {"mamba": "model.d_model", "lstm": "model.hidden", "transformer_full": "model.d_model",
+         "transformer_w20": "model.d_model"}
+TASKS = ("cup_placing", "case_loading")
+
+
+def _candidate(r: StudyRun, encoder: str) -> tuple[str, ...]:
+    """The candidate's own overrides (what the grid varies), without the task."""
+    keys = (WIDTH[encoder], "model.dropout", "robust")
+    return tuple(f"{k}={r.override(k)}" for k in keys if r.override(k) is not None)
+
+
+def _success(r: StudyRun) -> tuple[int, int]:
+    o = r.metrics.get("online") or {}
+    return int(o.get("successes") or 0), int(o.get("trials") or 0)
+
+
+def choices(runs: list[StudyRun]) -> dict[str, dict]:
+    """Per encoder: its candidates' validation results and the chosen one (see the module docstring)."""
+    out = {}
+    for enc in ENCODERS:
+        table: dict[tuple, dict] = defaultdict(dict)
+        for r in runs:
+            if r.block == enc and r.metrics.get("online", {}).get("split") == "validation":
+                table[_candidate(r, enc)][r.task] = r
+        if not table:
+            continue
+
+        def score(cand):
+            wins = sum(_success(table[cand][t])[0] for t in TASKS if t in table[cand])
+            loss = float(np.mean([table[cand][t].metrics["train"]["best_val_loss"] for t in table[cand]]))
+            return -wins, loss
+
+        ranked = sorted(table, key=score)
+        out[enc] = {"candidates": {c: table[c] for c in ranked}, "chosen": ranked[0],
+                    "complete": all(len(table[c]) == len(TASKS) for c in table)}
+    return out
+
+
+def write_selection_report(sweep_dir: str | Path) -> Path:
+    sweep_dir = Path(sweep_dir)
+    runs = load_runs(sweep_dir)
+    if not runs:
+        raise FileNotFoundError(f"no finished runs (config.yaml and metrics.json) under {sweep_dir}")
+    lines = ["# Selection protocol", "",
+             f"Built by `python -m ssm_imitation.report {sweep_dir.name}` from {len(runs)} finished runs. Candidates "
+             "are judged by closed-loop success on validation trials (seeds of their own, disjoint from the test "
+             "trials and the demonstrations); ties by the best validation loss. The choice is the first row.", ""]
+    chosen = choices(runs)
+    for enc, c in chosen.items():
+        lines += [f"## {enc}", "", "| candidate | " + " | ".join(f"{t} (validation)" for t in TASKS)
+                  + " | best validation loss (mean) |", "|---|" + "---|" * len(TASKS) + "---|"]
+        for cand, by_task in c["candidates"].items():
+            cells = [f"{_success(by_task[t])[0]}/{_success(by_task[t])[1]}" if t in by_task else "–" for t in TASKS]
+            loss = np.mean([r.metrics["train"]["best_val_loss"] for r in by_task.values()])
+            mark = " **(chosen)**" if cand == c["chosen"] else ""
+            lines.append(f"| `{' '.join(cand)}`{mark} | " + " | ".join(cells) + f" | {loss:.4f} |")
+        if not c["complete"]:
+            lines.append("\n(some candidates lack a task: the study has not finished)")
+        lines.append("")
+    effects = [r for r in runs if r.block.endswith("_effect") or (r.block in ENCODERS and _is_paper_width(r))]
+    if effects:
+        lines += ["## Each robustness measure alone", "",
+                  "At each encoder's paper width and dropout (robust=none and all from the grid above); validation "
+                  "successes per task, and the closed loop's spectral radius on the first test demos' inputs "
+                  "(median over probed steps).", "",
+                  "| encoder | measure | " + " | ".join(TASKS) + " | spectral radius (cup / case) |",
+                  "|---|---|" + "---|" * len(TASKS) + "---|"]
+        table: dict[tuple[str, str], dict] = defaultdict(dict)
+        for r in effects:
+            table[r.block.removesuffix("_effect"), r.override("robust") or "none"][r.task] = r
+        for enc in ENCODERS:
+            for measure in ("none", "noise", "bound", "dropout", "dart", "all"):
+                by_task = table.get((enc, measure))
+                if not by_task:
+                    continue
+                cells = [f"{_success(by_task[t])[0]}/{_success(by_task[t])[1]}" if t in by_task else "–" for t in TASKS]
+                radius = " / ".join(f"{((by_task[t].metrics['online'].get('stability') or {}).get('spectral_radius_median') or float('nan')):.2f}"
+                                    if t in by_task else "–" for t in TASKS)
+                lines.append(f"| {enc} | {measure} | " + " | ".join(cells) + f" | {radius} |")
+        lines.append("")
+    return atomic_write_text(sweep_dir / "report" / "selection.md", "\n".join(lines) + "\n")
+
+
+PAPER_WIDTH = {"mamba": "16", "lstm": "50", "transformer_full": "32", "transformer_w20": "32"}
+
+
+def _is_paper_width(r: StudyRun) -> bool:
+    enc = r.block
+    return r.override(WIDTH[enc]) == PAPER_WIDTH[enc] and r.override("model.dropout") == "0.25"

@@ -1,0 +1,61 @@
+"""The finished runs of a study's sweep folder, as the reports read them."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+
+@dataclass(frozen=True)
+class StudyRun:
+    """One run folder of a study: its block, its job's overrides, resolved config and metrics."""
+
+    name: str  # the job's folder name
+    folder: Path
+    overrides: tuple[str, ...]  # every override the run was composed with (.hydra/overrides.yaml)
+    config: dict
+    metrics: dict
+
+    @property
+    def block(self) -> str:
+        return self.name.split("-", 1)[0]
+
+    def override(self, key: str) -> str | None:
+        """The value the run's overrides give `key` (e.g. "+experiment/table2_row"), None if none."""
+        for o in self.overrides:
+            k, _, v = o.partition("=")
+            if k == key:
+                return v
+        return None
+
+    @property
+    def task(self) -> str:
+        return self.config["task"]["name"]
+
+    @property
+    def seed(self) -> int:
+        """The training seed (train.seed, or the root seed)."""
+        return int(self.config["train"]["seed"] if self.config["train"].get("seed") is not None else self.config["seed"])
+
+
+def load_runs(sweep_dir: str | Path) -> list[StudyRun]:
+    """The runs under `sweep_dir` that have a config and metrics, sorted by name."""
+    runs = []
+    for folder in sorted(p for p in Path(sweep_dir).iterdir() if p.is_dir() and not p.name.startswith(".")):
+        config, metrics = folder / "config.yaml", folder / "metrics.json"
+        if not (config.is_file() and metrics.is_file()):
+            continue
+        over = folder / ".hydra" / "overrides.yaml"
+        overrides = tuple(yaml.safe_load(over.read_text()) or []) if over.is_file() else ()
+        runs.append(StudyRun(folder.name, folder, overrides, yaml.safe_load(config.read_text()),
+                             json.loads(metrics.read_text())))
+    return runs
+
+
+def study_name(sweep_dir: str | Path, runs: list[StudyRun]) -> str | None:
+    """The study the runs belong to (their config's study.name)."""
+    names = {(r.config.get("study") or {}).get("name") for r in runs} - {None}
+    return sorted(names)[0] if names else None

@@ -1,0 +1,81 @@
+"""The paper study at scale=quick, end to end (CI): every block runs, the report is built from the
+runs alone and rebuilds byte-identically, and a killed study run again redoes no finished run."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from ssm_imitation.config import compose
+from ssm_imitation.study import study_jobs
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _study(*args, sweep: Path, data: Path, **popen):
+    cmd = [sys.executable, "-m", "ssm_imitation", "+experiment=paper", "scale=quick", *args,
+           f"hydra.sweep.dir={sweep}"]
+    env = {**os.environ, "SSM_IMITATION_DATA": str(data), "PYTHONPATH": str(REPO)}
+    return subprocess.Popen(cmd, cwd=sweep.parent, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True, **popen)
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def quick_study(tmp_path_factory):
+    root = tmp_path_factory.mktemp("paper")
+    sweep, data = root / "paper", root / "demos"
+    t0 = time.monotonic()
+    proc = _study("hydra/launcher=local_parallel", sweep=sweep, data=data)
+    _, err = proc.communicate(timeout=900)
+    assert proc.returncode == 0, err[-3000:]
+    return sweep, data, time.monotonic() - t0
+
+
+def test_every_job_of_the_quick_study_finishes_and_the_report_rebuilds_the_same(quick_study):
+    sweep, _, seconds = quick_study
+    jobs = study_jobs(compose(["+experiment=paper", "scale=quick"]).study)
+    assert all((sweep / j.name / "metrics.json").is_file() for j in jobs), "a job left no metrics"
+    print(f"quick paper study: {len(jobs)} runs in {seconds:.0f} s")
+    report = lambda: subprocess.run([sys.executable, "-m", "ssm_imitation.report", str(sweep)], check=True,  # noqa: E731
+                                    capture_output=True, text=True, cwd=REPO)
+    report()
+    first = _files(sweep / "report")
+    text = first["paper.md"].decode()
+    for section in ("## Summary", "## Table I", "## Table II", "## Fixed A", "## State dimension", "## Gated MLP",
+                    "## Execution effects"):
+        assert section in text, section
+    assert "checks agree with the paper" in text and "figures/fixed_a.png" in text
+    report()
+    assert _files(sweep / "report") == first  # byte-identical
+
+
+def test_a_killed_study_run_again_redoes_no_finished_run(quick_study, tmp_path):
+    """Kill a study (one block) once two of its runs finished; run it again: the finished runs are
+    untouched (their checkpoints keep their bytes and times) and the others complete."""
+    _, data, _ = quick_study  # the demos are collected
+    sweep = tmp_path / "paper"
+    only = "study.only=[fixed_a]"
+    proc = _study(only, sweep=sweep, data=data, start_new_session=True)
+    deadline = time.monotonic() + 300
+    while len(list(sweep.glob("*/report.md"))) < 2:
+        assert proc.poll() is None, "the study ended before it was killed"
+        assert time.monotonic() < deadline, "two runs did not finish within 300 s"
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done = {p.parent: (p.parent / "model.safetensors").stat().st_mtime_ns for p in sweep.glob("*/report.md")}
+    again = _study(only, sweep=sweep, data=data)
+    _, err = again.communicate(timeout=600)
+    assert again.returncode == 0, err[-3000:]
+    assert {d: (d / "model.safetensors").stat().st_mtime_ns for d in done} == done
+    assert len(list(sweep.glob("*/report.md"))) == len(study_jobs(compose(["+experiment=paper", "scale=quick", only]).study))
