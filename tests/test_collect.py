@@ -142,8 +142,8 @@ def test_same_seed_same_variation_other_seed_other():
 def test_operator_backs_off_and_realigns_away_from_the_wall_it_meets():
     """Case loading: the leader stops during the descent into the case (contact) and the hand feels
     the box on the case's -x end wall: the operator yields, backs off upward, shifts by step_m
-    toward +x and retries; met again on the same wall, it shifts by the same step again; met on
-    the opposite wall, by half; and after max_retries it pushes on."""
+    toward +x and retries; met again on the same wall, it shifts 1.5 times further; met on the
+    opposite wall, half as far back; and after max_retries it pushes on."""
     box0 = np.array([0.26, 0.10, 0.0])
     case = np.array([0.26, -0.10, 0.005])
     sides = [np.array([-1.0, 0.0]), np.array([-1.0, 0.0]), np.array([1.0, 0.0])]
@@ -155,7 +155,7 @@ def test_operator_backs_off_and_realigns_away_from_the_wall_it_meets():
     realigns = [e for e in op.events if e.kind == "realign"]
     assert realigns and realigns[0].segment == "insert"
     dx = [e.shift_m[0] for e in realigns[:3]]
-    assert 0.006 < dx[0] < 0.010 and 0.006 < dx[1] < 0.010 and -0.006 < dx[2] < -0.002, dx
+    assert 0.006 < dx[0] < 0.010 and 0.010 < dx[1] < 0.014 and -0.0075 < dx[2] < -0.0035, dx
     assert all(abs(e.shift_m[1]) < 0.004 for e in realigns)
     assert len(realigns) == op.s.max_retries  # stuck for good: it gives up correcting and pushes on
 

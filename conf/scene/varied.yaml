@@ -18,9 +18,9 @@ cup_placing:
   mass_scale: [0.5, 2.0]           # x 50 g
   friction_scale: [0.6, 1.2]       # x 1.0
 case_loading:
-  object_offset_m: [0.02, 0.003]   # box along its 21 cm length (the grasp across 3 cm still holds it; the
+  object_offset_m: [0.015, 0.003]  # box along its 21 cm length (the grasp across 3 cm still holds it; the
                                    #   offset shows at the case's end walls) / across (camera-only, small)
-  target_offset_m: [0.015, 0.0]    # case along its length: the box meets an end wall (1 cm clearance)
+  target_offset_m: [0.02, 0.0]     # case along its length: the box meets an end wall (1 cm clearance)
   target_height_m: [0.0, 0.01]     # mat under the case: met at touch-down
   mass_scale: [0.5, 2.0]           # x 60 g
   friction_scale: [0.6, 1.2]       # x 0.8

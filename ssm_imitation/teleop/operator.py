@@ -41,8 +41,8 @@ joint-space impedance, as a hand holding the arm does:
   yields: "yield" stops pushing (the reference becomes the leader's actual pose), pauses, then
   retries the segment from where the arm is; "realign" (placing into a tray or case) asks what was
   met: the floor ends the segment there (touch-down), a wall or rim makes the person back off
-  upward, shift the hand away from it by the segment's `step_m` (half as far after a reversal,
-  as one homes in), then retry straight down. After `contact.max_retries` it pushes on.
+  upward, shift the hand away from it by the segment's `step_m` (1.5 times further each time the
+  same wall is met again, half as far after a reversal, as one homes in), then retry straight down. After `contact.max_retries` it pushes on.
 """
 
 from __future__ import annotations
@@ -62,6 +62,7 @@ from ssm_imitation.teleop.plan import GRIP, Plan, Segment
 
 GRIPPER = N_AXES - 1  # index of the gripper axis (finger A)
 FRICTION_SMOOTHING = 0.05  # rad/s, velocity over which the felt Coulomb friction changes sign
+STEP_GROWTH = 1.5  # a realignment that meets the same wall again shifts this much further than the last
 BOW_FULL_REACH_M = 0.2  # m: horizontal reach from which a move bows by the full drawn amount
 
 
@@ -432,8 +433,8 @@ class Operator:
             step = m.step_m
             if self._last_shift is not None and float(away @ self._last_shift[:2]) < 0:
                 step = 0.5 * float(np.linalg.norm(self._last_shift[:2]))  # overshot: back by half the last shift
-            elif self._last_shift is not None:
-                step = float(np.linalg.norm(self._last_shift[:2]))
+            elif self._last_shift is not None:  # the same wall again: not far enough, go further
+                step = STEP_GROWTH * float(np.linalg.norm(self._last_shift[:2]))
             shift[:2] = away * step + self.rng.normal(0.0, self.s.realign_noise_m, 2)
             self._last_shift = shift.copy()
             up = pos + np.array([0.0, 0.0, self.s.backoff_m])  # lift clear of the wall first, then shift
