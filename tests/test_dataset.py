@@ -305,7 +305,7 @@ def _edit_meta(folder: Path, edit) -> None:
 def test_load_rejects_mismatched_metadata(finished, cfg):
     load_demos(finished, expect={"task": cfg.task, "collect": cfg.collect, "bilateral": cfg.bilateral})
     other = compose(["task=cup_placing", "task.max_duration=30"])
-    with pytest.raises(DatasetError, match="'task.max_duration' is 20.0, expected 30"):
+    with pytest.raises(DatasetError, match="'task.max_duration' is 22.0, expected 30"):
         load_demos(finished, expect={"task": other.task})
     with pytest.raises(DatasetError, match="'task.name' is 'cup_placing', expected 'case_loading'"):
         load_demos(finished, expect={"task": {"name": "case_loading"}})

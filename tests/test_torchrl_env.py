@@ -54,7 +54,8 @@ def test_observation_is_the_follower_signals(cup):
     assert torch.all(high[8:] > 0) and torch.all(low[8:] == -high[8:])  # torque limits (N*m)
 
 
-def test_success_terminates_with_reward(cup):
+def test_success_terminates_with_reward():
+    cup = _tenv("cup_placing", "scene=fixed")  # the target where the arm's home pose leaves room
     td = cup.reset()
     env = cup.task_env
     target = env.target_pos + np.array([0.0, 0.0, 0.045])  # this trial's target (the scene moves it)

@@ -290,14 +290,14 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
         resumed_from = len(history)
         log.info("resuming %s from epoch %d", run_dir, resumed_from)
 
-    def checkpoint() -> None:
-        save_train_state(run_dir / TRAIN_STATE_FILE, {
-            "key": key, "model": model.state_dict(), "optimizer": optimizer.state_dict(),
-            "torch_rng": torch.get_rng_state(), "shuffle_rng": gen.get_state(), "history": history, "best": best})
+    def checkpoint() -> None:  # the policy first: a resumable state always has its policy beside it
         info = {"train_key": key, "best_epoch": best["epoch"], "best_val_loss": best["val_loss"],
                 "epochs_trained": len(history), "epochs": int(tc.epochs), "complete": len(history) >= tc.epochs}
         save_checkpoint(run_dir / MODEL_FILE, best["weights"], record, info)
         _write_loss_curve(run_dir, history)
+        save_train_state(run_dir / TRAIN_STATE_FILE, {
+            "key": key, "model": model.state_dict(), "optimizer": optimizer.state_dict(),
+            "torch_rng": torch.get_rng_state(), "shuffle_rng": gen.get_state(), "history": history, "best": best})
 
     epochs = int(tc.epochs)
     bar = tqdm(range(len(history), epochs), initial=len(history), total=epochs,
