@@ -10,8 +10,10 @@ defaults:
   - train: default
   - evaluate: default
   - robust: none
+  - logger: csv
   - _self_
   - scale: paper
+  - override hydra/help: ssm_imitation
 
 seed: 0
 # Stages run in this order; each is skipped when its output exists for the same config.

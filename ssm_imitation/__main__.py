@@ -25,7 +25,7 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from ssm_imitation.config import ConfigError, conf_dir, register_resolvers
+from ssm_imitation.config import ConfigError, conf_dir, hydra_argv, register_resolvers
 from ssm_imitation.config_schema import InvalidConfig, validate_config
 
 register_resolvers()
@@ -107,9 +107,11 @@ def run(cfg: DictConfig, run_dir: Path, choices: dict, records: dict[str, str] |
     metrics = update_metrics(run_dir, "run", {
         "model": choices.get("model"), "task": cfg.task.name, "window": cfg.window.name,
         "a_init": cfg.a_init.name if "a_init" in cfg.model else None, "seed": seed, "train_key": key})
+    logger = _logger(cfg, run_dir, choices)  # after the acceptance: it makes <run>/logs
 
     if "train" in stages:
-        result = train(cfg.train, cfg.model, cfg.window, demos, run_dir, seed=seed, key=key, record=resolved(cfg))
+        result = train(cfg.train, cfg.model, cfg.window, demos, run_dir, seed=seed, key=key, record=resolved(cfg),
+                       logger=logger)
         policy = result.model
         metrics = update_metrics(run_dir, "train", {"key": key, **result.summary()})
     if "evaluate_offline" in stages:
@@ -122,6 +124,9 @@ def run(cfg: DictConfig, run_dir: Path, choices: dict, records: dict[str, str] |
             offline = evaluate_offline(policy, demos, run_dir, horizon=int(cfg.train.horizon))
             metrics = update_metrics(run_dir, "offline", {"key": key, **offline})
             log.info("offline RMSE %.4f (mean over %d test demos)", offline["rmse"]["mean"], offline["n_trials"])
+            if logger is not None:
+                for name in ("rmse", "rmse_pos_rad", "rmse_torque_nm"):
+                    logger.log_scalar(f"offline/{name}", offline[name]["mean"], step=0)
     if "evaluate_online" in stages:
         online_key = _key(key, OmegaConf.to_container(cfg.evaluate, resolve=True))
         if metrics.get("online", {}).get("key") == online_key:
@@ -135,11 +140,27 @@ def run(cfg: DictConfig, run_dir: Path, choices: dict, records: dict[str, str] |
             label = model_label(type(policy).__name__, cfg.window.name, speed, cfg.evaluate.lpf_tau)
             demos = demos or _load_demos(cfg, folder, required=False)
             online = evaluate_online(cfg.evaluate, cfg.task, cfg.bilateral, policy, demos, run_dir, seed=seed,
-                                     obs_signals=list(cfg.collect.obs_signals), label=label)
+                                     obs_signals=list(cfg.collect.obs_signals), label=label, logger=logger)
             metrics = update_metrics(run_dir, "online", {"key": online_key, **online})
+            if logger is not None and online.get("successes") is not None:
+                logger.log_scalar("online/successes", online["successes"], step=0)
+                logger.log_scalar("online/success_rate", online["success_rate"], step=0)
     if "report" in stages:
         log.info("report: %s", write_report(run_dir, metrics))
     return metrics
+
+
+def _logger(cfg: DictConfig, run_dir: Path, choices: dict):
+    """The run's TorchRL logger (`logger` group; None if the config has none), with the run config
+    as its hyperparameters."""
+    if cfg.get("logger") is None:
+        return None
+    from ssm_imitation.config import resolved
+    from ssm_imitation.report.loggers import flat_params, make_logger
+
+    logger = make_logger(cfg.logger, run_dir, f"{cfg.task.name}_{choices.get('model')}_{cfg.window.name}")
+    logger.log_hparams(flat_params({k: v for k, v in resolved(cfg).items() if k != "logger"}))
+    return logger
 
 
 def _user_errors() -> tuple[type[BaseException], ...]:
@@ -225,8 +246,14 @@ def main(cfg: DictConfig) -> dict:
         raise SystemExit(f"error: {e}") from None
 
 
-if __name__ == "__main__":
+def cli() -> None:
+    """`python -m ssm_imitation` and the console script `ssm-imitation`: Hydra's flags anywhere on the line."""
+    sys.argv[1:] = hydra_argv(sys.argv[1:])
     try:
         main()
     except KeyboardInterrupt:  # before the run started (imports, config composition)
         raise SystemExit(130) from None
+
+
+if __name__ == "__main__":
+    cli()

@@ -1,8 +1,11 @@
-"""The collection app: `python -m ssm_imitation.collect task=cup_placing [collect.n_demos=4] [seed=1]`.
+"""The collection app: `python -m ssm_imitation.collect task=cup_placing [collect.n_demos=4] [seed=1]`
+(console script `ssm-imitation-collect`).
 
 Collects (or resumes, or finds cached) the demonstration set of the composed `task`, `collect` and
 `bilateral` configs by teleoperation with the simulated operator (`ssm_imitation.teleop`) and
-prints its folder (`data.root`/<task>-<hash>).
+prints its folder (`data.root`/<task>-<hash>). Its primary config, conf/collect_app.yaml, is the
+app's config with a run folder that names no model; Hydra's flags (--cfg job, --help,
+--multirun) go anywhere on the command line (`config.hydra_argv`).
 
 The config is checked first, as by the app (one line per problem, exit code 2); Ctrl-C keeps the
 finished demonstrations, says how many and where, and exits with code 130 (run again to resume).
@@ -13,45 +16,49 @@ from __future__ import annotations
 import os
 import sys
 
+import hydra
+from omegaconf import DictConfig
+
+from ssm_imitation.config import conf_dir, hydra_argv
+
 if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
     os.environ.setdefault("MUJOCO_GL", "egl")  # headless offscreen rendering (stills); read when mujoco is first imported
 
 
-def _main() -> None:
-    import hydra
+@hydra.main(config_path=str(conf_dir()), config_name="collect_app", version_base="1.3")
+def main(cfg: DictConfig) -> None:
     from hydra.core.hydra_config import HydraConfig
-    from omegaconf import DictConfig
 
-    from ssm_imitation.config import conf_dir
     from ssm_imitation.config_schema import InvalidConfig, validate_config
 
-    @hydra.main(config_path=str(conf_dir()), config_name="config", version_base="1.3")
-    def main(cfg: DictConfig) -> None:
-        try:
-            validate_config(cfg, HydraConfig.get().runtime.choices, require=())  # no model needed here
-        except InvalidConfig as e:
-            print("\n".join(f"error: {p}" for p in e.problems), file=sys.stderr)
-            raise SystemExit(2) from None
-        from ssm_imitation.data import DatasetError, demo_folder, finished_episodes
-        from ssm_imitation.teleop.collection import collect
+    try:
+        validate_config(cfg, HydraConfig.get().runtime.choices, require=())  # no model needed here
+    except InvalidConfig as e:
+        print("\n".join(f"error: {p}" for p in e.problems), file=sys.stderr)
+        raise SystemExit(2) from None
+    from ssm_imitation.data import DatasetError, demo_folder, finished_episodes
+    from ssm_imitation.teleop.collection import collect
 
-        folder = demo_folder(cfg.data.root, cfg.task, cfg.collect, cfg.bilateral, seed=int(cfg.seed))
-        try:
-            print(collect(cfg.task, cfg.collect, cfg.bilateral, folder, seed=int(cfg.seed)))
-        except DatasetError as e:
-            raise SystemExit(f"error: {e}") from None
-        except KeyboardInterrupt:
-            print(f"interrupted; {len(finished_episodes(folder))} of {cfg.collect.n_demos} demonstrations of "
-                  f"{cfg.task.name} are kept in {folder}; run the same command again to resume", file=sys.stderr)
-            raise SystemExit(130) from None
+    folder = demo_folder(cfg.data.root, cfg.task, cfg.collect, cfg.bilateral, seed=int(cfg.seed))
+    try:
+        print(collect(cfg.task, cfg.collect, cfg.bilateral, folder, seed=int(cfg.seed)))
+    except DatasetError as e:
+        raise SystemExit(f"error: {e}") from None
+    except KeyboardInterrupt:
+        print(f"interrupted; {len(finished_episodes(folder))} of {cfg.collect.n_demos} demonstrations of "
+              f"{cfg.task.name} are kept in {folder}; run the same command again to resume", file=sys.stderr)
+        raise SystemExit(130) from None
 
-    if not any(a.startswith("hydra.run.dir=") for a in sys.argv[1:]):  # the app's run dir names a model
-        sys.argv.append("hydra.run.dir=outputs/collect/${task.name}/${now:%Y-%m-%d_%H-%M-%S}")
-    main()
+
+def cli() -> None:
+    """`python -m ssm_imitation.collect` and the console script `ssm-imitation-collect`: Hydra's flags
+    anywhere on the line."""
+    sys.argv[1:] = hydra_argv(sys.argv[1:])
+    try:
+        main()
+    except KeyboardInterrupt:  # before the collection started (imports, config composition)
+        raise SystemExit(130) from None
 
 
 if __name__ == "__main__":
-    try:
-        _main()
-    except KeyboardInterrupt:  # before the collection started (imports, config composition)
-        raise SystemExit(130) from None
+    cli()

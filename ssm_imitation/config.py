@@ -7,6 +7,8 @@ constructors that robosuite calls without one, e.g. `robosuite.make("CupPlacing"
 
 from __future__ import annotations
 
+import copy
+import functools
 from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
@@ -50,18 +52,60 @@ def register_resolvers() -> None:
 
 
 def compose(overrides: list[str] | None = None, config_name: str = "config") -> DictConfig:
-    """Compose the app's config outside a Hydra app (tests, notebooks, tools)."""
+    """Compose the app's config with Hydra's compose API (tests, notebooks, tools; also inside a
+    running Hydra app, e.g. `default_config` called from a stage: that app's Hydra state is kept)."""
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.initialize import get_gh_backup, restore_gh_from_backup
 
     register_resolvers()
-    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
-        return hydra_compose(config_name=config_name, overrides=list(overrides or []), return_hydra_config=False)
+    outer = get_gh_backup()  # None outside a Hydra app
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
+            return hydra_compose(config_name=config_name, overrides=list(overrides or []), return_hydra_config=False)
+    finally:
+        restore_gh_from_backup(outer)
+
+
+def hydra_argv(argv: list[str]) -> list[str]:
+    """Command-line arguments with Hydra's flags first, then the overrides in their order, so that a
+    flag may stand anywhere (Hydra's own parser takes the overrides as one run: `a=1 --cfg job b=2`
+    would be refused). Which flags take a value is read from Hydra's parser."""
+    from hydra._internal.utils import get_args_parser
+
+    takes = {}  # option string -> (number of values: 1, or "?" for an optional one, and its choices)
+    for action in get_args_parser()._actions:
+        if action.option_strings and action.nargs != 0:
+            for opt in action.option_strings:
+                takes[opt] = (action.nargs, action.choices)
+    flags, overrides, i = [], [], 0
+    while i < len(argv):
+        token = argv[i]
+        if token.startswith("-"):
+            flags.append(token)
+            nargs, choices = takes.get(token, (0, None))
+            if nargs is None and i + 1 < len(argv):  # one value
+                flags.append(argv[i + 1])
+                i += 1
+            elif nargs == "?" and i + 1 < len(argv) and choices and argv[i + 1] in choices:
+                flags.append(argv[i + 1])
+                i += 1
+        else:
+            overrides.append(token)
+        i += 1
+    return flags + overrides
 
 
 def default_config(group: str, option: str | None = None) -> dict:
     """The packaged default of one config group (`group`/`option`, e.g. "task", "cup_placing"),
-    resolved, as a plain dict."""
+    resolved, as a plain dict (a fresh copy; composed once per process)."""
+    return copy.deepcopy(_default_config(group, option))
+
+
+@functools.lru_cache(maxsize=None)
+def _default_config(group: str, option: str | None) -> dict:
     overrides = [] if option is None else [f"{group}={option}"]
     return OmegaConf.to_container(compose(overrides)[group], resolve=True)
 

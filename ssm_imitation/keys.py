@@ -15,10 +15,12 @@ FOLLOWER = "follower"
 LEADER = "leader"
 POS, VEL, TORQUE = SIGNALS
 OBJECTS = "objects"  # ("objects", name): [7] pose, pos (m) + quaternion (w, x, y, z)
+PIXELS = "pixels"  # ("pixels", camera): [H, W, 3] uint8 camera image (TorchRL env with use_camera_obs)
 
 OBSERVATION = "observation"  # [16] model input: follower signals named by config (default pos, torque)
 ACTION = "action"  # [16] model output: leader pos (rad) and torque (N*m), `horizon` steps ahead
 ACTION_SIGNALS = (POS, TORQUE)  # ACTION = cat of the leader's signals in this order (8 + 8)
+SIM_STATE = "sim_state"  # [1 + nq + nv] float64 MuJoCo state of the follower's scene (time, qpos, qvel), robosuite's sim.get_state().flatten()
 IS_INIT = "is_init"  # [1] bool, first step of an episode (TorchRL's InitTracker key)
 NEXT = "next"
 DONE = "done"

@@ -2,6 +2,7 @@
 
     python -m ssm_imitation.serve RUN_FOLDER [--host 127.0.0.1] [--port 0] [--lpf-tau S [--period S]]
                                   [--max-requests N] [--idle-timeout S]
+    python -m ssm_imitation.serve RUN_FOLDER --export OUT.pt2 [--batch B]    (console script: ssm-imitation-serve)
 
 In the paper the control PC (2 ms bilateral loop) and the learning server exchange data over UDP
 every 100 ms. The server loads the encoder with `ssm_imitation.load_policy` (step mode, eval),
@@ -24,6 +25,10 @@ Protocol (all little-endian, one datagram each way per control period):
   counted in `PolicyServer.rejected` (by reason) and logged with the reason and the sender; the
   state is untouched and the server keeps answering.
 - One control PC at a time: the state is the server's, whoever sends.
+
+With --export the server is not started: the encoder's step is written as a `torch.export`
+program (`ssm_imitation.policy.export`), for a control PC that runs the policy itself with torch
+only, plus OUT.json (state shapes, control period).
 
 With --lpf-tau the action passes the first-order low-pass filter of `ssm_imitation.policy.lpf` (time constant
 S s, discretised at --period s; default the run's `evaluate.control_period` or task period).
@@ -212,6 +217,20 @@ def _port(text: str) -> int:
     return v
 
 
+def export(run: str | Path, out: str | Path, batch: int = 1) -> Path:
+    """Write the run's step program to `out` (.pt2) and its `program_info` to `out` with .json."""
+    from ssm_imitation.data.atomic import atomic_path, atomic_write_json
+    from ssm_imitation.policy.export import export_step, program_info
+
+    encoder = load_policy(run)
+    program = export_step(encoder, batch)
+    out = Path(out)
+    with atomic_path(out) as tmp:
+        torch.export.save(program, tmp)
+    atomic_write_json(out.with_suffix(".json"), program_info(encoder, batch, run_period(run)))
+    return out
+
+
 def main(argv: list[str] | None = None) -> None:
     """The command line. Bad arguments: usage and exit code 2 (argparse); a run folder that cannot be
     served: one line and exit code 1; Ctrl-C while loading: exit code 130, while serving: a clean stop."""
@@ -226,9 +245,19 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--max-requests", type=lambda t: _number(int, 0, t), default=None, help="stop after N datagrams")
     p.add_argument("--idle-timeout", type=lambda t: _number(float, 0, t), default=None,
                    help="stop after S s without a datagram")
+    p.add_argument("--export", metavar="OUT.pt2", default=None,
+                   help="do not serve: write the policy's step as a torch.export program (and OUT.json)")
+    p.add_argument("--batch", type=lambda t: _number(int, 0, t), default=1,
+                   help="with --export: the program's batch size")
     args = p.parse_args(argv)
     if args.period is not None and args.lpf_tau is None:
         p.error("--period is the low-pass filter's period: it needs --lpf-tau")
+    if args.export:
+        try:
+            print(export(args.run, args.export, args.batch))
+        except ValueError as e:  # CheckpointError is a ValueError
+            raise SystemExit(f"error: {e}") from None
+        return
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
     try:
         server = make_server(args.run, args.host, args.port, args.lpf_tau, args.period)

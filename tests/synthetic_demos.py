@@ -15,9 +15,10 @@ import torch
 from omegaconf import DictConfig
 from tensordict import TensorDict
 
-from ssm_imitation.data import EpisodeWriter, collection_meta, demo_folder, finalize, load_demos, observation_from
-from ssm_imitation.keys import (DONE, EPISODE, FOLLOWER, IS_INIT, LEADER, N_AXES, NEXT, OBSERVATION, POS, TIME,
-                                TORQUE, TRUNCATED, VEL)
+from ssm_imitation.data import (EpisodeWriter, action_from, collection_meta, demo_folder, finalize, load_demos,
+                                observation_from)
+from ssm_imitation.keys import (ACTION, DONE, EPISODE, FOLLOWER, IS_INIT, LEADER, N_AXES, NEXT, OBSERVATION, POS,
+                                SIM_STATE, TIME, TORQUE, TRUNCATED, VEL)
 from ssm_imitation.robot.limits import axis_limits
 
 
@@ -47,6 +48,8 @@ def synthetic_episode(index: int, length: int, period_s: float, obs_signals, rng
         NEXT: {DONE: done, TRUNCATED: torch.zeros(length, 1, dtype=torch.bool)},
     }, batch_size=[length])
     td[OBSERVATION] = observation_from(td, obs_signals)
+    td[ACTION] = action_from(td)
+    td[SIM_STATE] = torch.zeros(length, 19, dtype=torch.float64)  # a motion task's width: time, qpos [9], qvel [9]
     return td
 
 

@@ -28,12 +28,14 @@ from ssm_imitation.data import (
     is_finalized,
     load_demos,
     make_replay_buffer,
+    action_from,
     observation_from,
 )
 from ssm_imitation.data.atomic import atomic_write_json, remove_stale_tmp, tmp_sibling
 from ssm_imitation.data.robomimic import export_robomimic
 from ssm_imitation.data.robomimic import main as export_main
 from ssm_imitation.keys import (
+    ACTION,
     DONE,
     EPISODE,
     FOLLOWER,
@@ -43,6 +45,7 @@ from ssm_imitation.keys import (
     OBJECTS,
     OBSERVATION,
     POS,
+    SIM_STATE,
     TIME,
     TORQUE,
     TRUNCATED,
@@ -53,6 +56,7 @@ from ssm_imitation.seeding import derive_seed, numpy_rng
 
 N_DEMOS, N_TRAIN = 6, 4
 OBJECT = "cup"
+STATE_DIM = 32  # MuJoCo state width of the cup task: time, qpos [16], qvel [15]
 
 
 @pytest.fixture(scope="module")
@@ -77,6 +81,8 @@ def make_episode(index: int, length: int, seed: int, period: float = 0.1, obs_si
         td.set((side, VEL), torch.randn(length, 8, generator=g))
         td.set((side, TORQUE), torch.tensor(lim.torque).float() * (2 * torch.rand(length, 8, generator=g) - 1))
     td.set(OBSERVATION, observation_from(td, obs_signals))
+    td.set(ACTION, action_from(td))
+    td.set(SIM_STATE, torch.randn(length, STATE_DIM, generator=g, dtype=torch.float64))
     td.set(EPISODE, torch.full((length,), index, dtype=torch.int64))
     td.set(TIME, (torch.arange(length, dtype=torch.float64) * period).float().unsqueeze(-1))
     flag = torch.zeros(length, 1, dtype=torch.bool)
@@ -350,32 +356,53 @@ def test_replay_buffer_slices_never_cross_episodes(finished, tmp_path):
 
 
 def test_robomimic_export_layout_read_by_h5py(finished, tmp_path):
+    """On synthetic episodes (their MuJoCo states are random: no model_file); the real-set checks,
+    robomimic's own loader included, are in test_exports.py."""
     demos = load_demos(finished)
-    path = export_robomimic(demos, tmp_path / "demos.hdf5")
+    path = export_robomimic(demos, tmp_path / "demos.hdf5", model_files=False)
     assert not list(tmp_path.glob(".demos.hdf5.*"))
     with h5py.File(path, "r") as f:
         data = f["data"]
-        assert sorted(data.keys()) == sorted(f"demo_{i}" for i in range(N_DEMOS))
         env_args = json.loads(data.attrs["env_args"])
         assert env_args["env_name"] == "CupPlacing" and env_args["ssm_imitation"]["task"]["name"] == "cup_placing"
-        assert data.attrs["total"] == demos.meta["n_steps"]
+        assert env_args["env_kwargs"]["task_cfg"] == demos.meta["task"] and env_args["env_kwargs"]["control_freq"] == 10
+        assert data.attrs["total"] == demos.meta["n_steps"] - N_DEMOS  # horizon 1: one sample less per episode
         for i, ep in enumerate(demos.episodes()):
             g = data[f"demo_{i}"]
-            assert g.attrs["num_samples"] == ep.shape[0] == g["actions"].shape[0]
-            assert sorted(g["obs"].keys()) == ["cup_pose", "follower_pos", "follower_torque", "follower_vel",
-                                               "observation"]
-            np.testing.assert_array_equal(g["obs/follower_torque"][:], ep.get((FOLLOWER, TORQUE)).numpy())
-            np.testing.assert_array_equal(g["actions"][:, :8], ep.get((LEADER, POS)).numpy())
-            np.testing.assert_array_equal(g["actions"][:, 8:], ep.get((LEADER, TORQUE)).numpy())
+            n = ep.shape[0] - 1
+            assert g.attrs["num_samples"] == n == g["actions"].shape[0] and "model_file" not in g.attrs
+            assert sorted(g["obs"].keys()) == ["object", "robot0_follower_pos", "robot0_follower_torque",
+                                               "robot0_follower_vel"]
+            np.testing.assert_array_equal(g["obs/robot0_follower_torque"][:], ep.get((FOLLOWER, TORQUE))[:n].numpy())
+            np.testing.assert_array_equal(g["next_obs/robot0_follower_torque"][:], ep.get((FOLLOWER, TORQUE))[1:].numpy())
+            np.testing.assert_array_equal(g["obs/object"][:], ep.get((OBJECTS, OBJECT))[:n].numpy())
+            np.testing.assert_array_equal(g["actions"][:, :8], ep.get((LEADER, POS))[1:].numpy())
+            np.testing.assert_array_equal(g["actions"][:, 8:], ep.get((LEADER, TORQUE))[1:].numpy())
+            np.testing.assert_array_equal(g["states"][:], ep.get(SIM_STATE)[:n].numpy())
             assert g["dones"][-1] == 1 and g["dones"][:-1].sum() == 0 and g["rewards"][-1] == 1.0
         assert sorted(f["mask/train"][:].astype(str)) == sorted(f"demo_{i}" for i in demos.indices("train"))
         assert sorted(f["mask/valid"][:].astype(str)) == sorted(f"demo_{i}" for i in demos.indices("test"))
-    shifted = export_main([str(finished), str(tmp_path / "h1.hdf5"), "--horizon", "1"])
-    with h5py.File(shifted, "r") as f:
+    same_step = export_main([str(finished), str(tmp_path / "h0.hdf5"), "--horizon", "0", "--no-model-files"])
+    with h5py.File(same_step, "r") as f:
         ep = demos.episodes()[0]
-        assert f["data/demo_0"].attrs["num_samples"] == ep.shape[0] - 1
-        np.testing.assert_array_equal(f["data/demo_0/actions"][:, :8], ep.get((LEADER, POS))[1:].numpy())
-        np.testing.assert_array_equal(f["data/demo_0/obs/follower_pos"][:], ep.get((FOLLOWER, POS))[:-1].numpy())
+        g = f["data/demo_0"]
+        assert g.attrs["num_samples"] == ep.shape[0]
+        np.testing.assert_array_equal(g["actions"][:, :8], ep.get((LEADER, POS)).numpy())
+        next_pos = g["next_obs/robot0_follower_pos"][:]  # the last sample repeats its observation
+        np.testing.assert_array_equal(next_pos, ep.get((FOLLOWER, POS))[[*range(1, ep.shape[0]), ep.shape[0] - 1]].numpy())
+
+
+def test_action_must_be_the_leader_signals(cfg, tmp_path):
+    with EpisodeWriter(tmp_path / "set", meta_of(cfg)) as writer:
+        bad = make_episode(0, 20, seed=0)
+        bad.set(ACTION, bad.get(ACTION) + 1.0)
+        with pytest.raises(DatasetError, match="'action' is not the leader signals \\['pos', 'torque'\\] concatenated"):
+            writer.write(0, bad, info_of(0))
+        writer.write(0, make_episode(0, 20, seed=0), info_of(0))
+        wide = make_episode(1, 20, seed=1)
+        wide.set(SIM_STATE, torch.zeros(20, STATE_DIM + 1, dtype=torch.float64))
+        with pytest.raises(DatasetError, match="sim_state is \\[20, 33\\] torch.float64, expected \\[20, 32\\]"):
+            writer.write(1, wide, info_of(1))
 
 
 CHILD = """

@@ -100,7 +100,7 @@ def test_recurrent_models_train_in_chunks_with_carried_state(demos, tmp_path, mo
 def test_loss_falls_and_run_folder_has_curves(trained):
     result, run = trained
     assert result.history[-1]["train_loss"] < result.history[0]["train_loss"]
-    assert (run / "loss_curve.csv").read_text().splitlines()[0] == "epoch,train_loss,val_loss,wall_s"
+    assert (run / "loss_curve.csv").read_text().splitlines()[0] == "epoch,train_loss,val_loss,wall_s,lr,grad_norm"
     assert (run / "figures" / "loss_curve.png").stat().st_size > 1000
 
 

@@ -305,6 +305,44 @@ ENCODERS: dict[str, type[EncoderArgs]] = {
 }
 
 
+class CSVLoggerArgs(Group):
+    """conf/logger/csv.yaml: TorchRL's CSVLogger (ssm_imitation/report/loggers.py)."""
+
+    log_dir: Name | None = None  # folder; null = <run>/logs
+    video_format: Literal["pt", "memmap", "mp4"] = "pt"
+    video_fps: Count = 10
+
+
+class TensorboardLoggerArgs(Group):
+    """conf/logger/tensorboard.yaml: TorchRL's TensorboardLogger."""
+
+    log_dir: Name | None = None  # folder; null = <run>/logs
+
+
+class WandbLoggerArgs(Group):
+    """conf/logger/wandb.yaml: TorchRL's WandbLogger."""
+
+    save_dir: Name | None = None  # folder; null = <run>/logs
+    project: Name = "ssm_imitation"
+    offline: bool = False
+    video_fps: Count = 10
+
+
+class MLFlowLoggerArgs(Group):
+    """conf/logger/mlflow.yaml: TorchRL's MLFlowLogger."""
+
+    tracking_uri: Name | None = None  # null = a file store in <run>/logs/mlruns
+    video_fps: Count = 10
+
+
+# `_target_` -> its arguments: the TorchRL loggers the `logger` group may build.
+LOGGERS: dict[str, type[Group]] = {
+    "torchrl.record.loggers.CSVLogger": CSVLoggerArgs,
+    "torchrl.record.loggers.TensorboardLogger": TensorboardLoggerArgs,
+    "torchrl.record.loggers.WandbLogger": WandbLoggerArgs,
+    "torchrl.record.loggers.MLFlowLogger": MLFlowLoggerArgs,
+}
+
 TASKS = {"UpDownRepetitive": Task, "UpDownTwice": Task, "CupPlacing": CupPlacingTask, "CaseLoading": CaseLoadingTask}
 
 # Config group -> its schema.
@@ -343,6 +381,7 @@ GROUPS: dict[str, type[Group] | Dispatch] = {
     "model": Dispatch("_target_", ENCODERS, consumed=True),
     "study": Study,
     "sweep_scale": SweepScale,
+    "logger": Dispatch("_target_", LOGGERS, consumed=True),
 }
 
 

@@ -10,6 +10,13 @@ gripper finger A; finger B follows through the gripper's equality constraint.
     ctrl.signals()    # {("follower"|"leader", "pos"|"vel"|"torque"): [8]} at the latest substep
     ctrl.saturated()  # any axis at its torque limit since the last call
 
+robosuite finds composite-controller configs by name in its own package folder
+(`load_composite_controller_config(controller="BILATERAL")` reads
+`robosuite/controllers/config/default/composite/bilateral.json`, and `robot="CraneX7"` reads
+`controllers/config/robots/default_cranex7.json`). Importing this module writes both files from
+`controller_config()` (so from conf/bilateral/default.yaml, the one place of the defaults) when
+they are missing or differ; a read-only robosuite install gets a warning instead.
+
 The env action (16 values: leader angles rad [8], leader torques N*m [8]) goes to the reference's
 `set` when it is a `PolicyReference` (the default one, in the config's `policy_reference` mode) and
 is ignored under teleoperation. The reference survives
@@ -18,7 +25,11 @@ env resets (robosuite rebuilds the controller on reset; the robot hands the refe
 
 from __future__ import annotations
 
+import json
+import logging
+import os
 from collections.abc import Mapping
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -31,6 +42,8 @@ from ssm_imitation.simulation import raw_data, raw_model
 
 NAME = "BILATERAL"
 PART = "right"
+ROBOT = "CraneX7"  # the robot whose default controller BILATERAL is
+log = logging.getLogger(__name__)
 
 
 def controller_config(bilateral_cfg: Mapping | None = None) -> dict:
@@ -52,6 +65,35 @@ def controller_config(bilateral_cfg: Mapping | None = None) -> dict:
         "composite_controller_specific_configs": params,
         "body_parts": {PART: {"type": NAME, "gripper": {"type": NAME}}},
     }
+
+
+def config_files() -> list[Path]:
+    """Where robosuite's `load_composite_controller_config` looks for BILATERAL by controller name
+    and for the CraneX7's default controller by robot name."""
+    import robosuite
+
+    folder = Path(robosuite.__file__).parent / "controllers" / "config"
+    return [folder / "default" / "composite" / f"{NAME.lower()}.json", folder / "robots" / f"default_{ROBOT.lower()}.json"]
+
+
+def install_config_files() -> list[Path]:
+    """Write robosuite's config files of BILATERAL (`config_files()`) with `controller_config()`
+    where they are missing or differ (atomically); returns the files written. A folder that cannot
+    be written is logged (then pass `controller_configs=controller_config()` to robosuite.make)."""
+    text = json.dumps(controller_config(), indent=2) + "\n"
+    written = []
+    for path in config_files():
+        try:
+            if path.is_file() and path.read_text() == text:
+                continue
+            tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+            tmp.write_text(text)
+            os.replace(tmp, path)
+            written.append(path)
+        except OSError as e:
+            log.warning("cannot write %s (%s): load_composite_controller_config(controller=%r) will not find "
+                        "it; pass controller_configs=ssm_imitation.control.controller_config()", path, e, NAME)
+    return written
 
 
 class BilateralJointController:
@@ -217,3 +259,6 @@ class BilateralCompositeController(CompositeController):
     def saturated(self) -> bool:
         """True if any axis hit its torque limit since the last call."""
         return self.part.law.pop_saturated()
+
+
+install_config_files()

@@ -1,8 +1,8 @@
 """Episodes to padded tensors with targets: what training and offline evaluation feed an encoder.
 
 A batch of episodes of different lengths is padded to the longest, with a mask of the steps that
-have a target: the target of step t is the leader's angles and torques at t + horizon, so the last
-`horizon` steps of each episode have none. Padding sits after an episode's end only, and the
+have a target: the target of step t is the stored ACTION (the leader's angles and torques,
+`schema.action_from`) at t + horizon, so the last `horizon` steps of each episode have none. Padding sits after an episode's end only, and the
 encoders are causal, so it never changes an output on a valid step.
 """
 
@@ -13,12 +13,7 @@ from dataclasses import dataclass
 import torch
 from tensordict import TensorDictBase
 
-from ssm_imitation.keys import ACTION_SIGNALS, LEADER, OBSERVATION, signal_key
-
-
-def leader_target(episode: TensorDictBase) -> torch.Tensor:
-    """[T, 16] the leader's signals that ACTION stands for (angles rad, then torques N*m)."""
-    return torch.cat([episode[signal_key(LEADER, s)] for s in ACTION_SIGNALS], dim=-1)
+from ssm_imitation.keys import ACTION, OBSERVATION
 
 
 @dataclass
@@ -40,11 +35,11 @@ def make_batch(episodes: list[TensorDictBase], horizon: int) -> EpisodeBatch:
     b, t_max = len(episodes), max(lengths)
     obs_dim = episodes[0][OBSERVATION].shape[-1]
     obs = torch.zeros(b, t_max, obs_dim)
-    target = torch.zeros(b, t_max, leader_target(episodes[0]).shape[-1])
+    target = torch.zeros(b, t_max, episodes[0][ACTION].shape[-1])
     mask = torch.zeros(b, t_max, dtype=torch.bool)
     for i, (ep, n) in enumerate(zip(episodes, lengths)):
         obs[i, :n] = ep[OBSERVATION]
-        target[i, : n - horizon] = leader_target(ep)[horizon:]
+        target[i, : n - horizon] = ep[ACTION][horizon:]
         mask[i, : n - horizon] = True
     is_init = torch.zeros(b, t_max, 1, dtype=torch.bool)
     is_init[:, 0] = True

@@ -8,6 +8,8 @@ One step holds (keys from `ssm_imitation.keys`, all float32 unless said):
 | TIME | [1] | s since episode start, k * task.control_period |
 | (FOLLOWER/LEADER, POS/VEL/TORQUE) | [8] | rad, rad/s, N*m |
 | OBSERVATION | [8 * len(obs_signals)] | follower signals `collect.obs_signals`, concatenated in order |
+| ACTION | [16] | the training target: leader POS then TORQUE at this step (`action_from`) |
+| SIM_STATE | [S] float64 | MuJoCo state of the scene (time, qpos, qvel); S the same in every episode |
 | IS_INIT | [1] bool | True at the first step only |
 | (NEXT, DONE), (NEXT, TRUNCATED) | [1] bool | done at the last step only; truncated implies done |
 | (OBJECTS, name) | [7] | object pose: pos (m) + quaternion (w, x, y, z) |
@@ -16,6 +18,9 @@ Any other key is rejected: the schema is the contract, a new key is added here. 
 finite and physically possible (`check_values`, at write and at load): every angle within its
 joint range widened by ANGLE_MARGIN_RAD, every torque within the servo's limit widened by
 TORQUE_MARGIN, both from the robot model (`ssm_imitation.robot.limits`).
+
+Versions: 2 added ACTION and SIM_STATE. A set of another version is refused on load (a clear
+error); its folder name differs (`demo_folder` hashes the version), so the app collects anew.
 """
 
 from __future__ import annotations
@@ -26,6 +31,8 @@ import torch
 from tensordict import TensorDictBase
 
 from ssm_imitation.keys import (
+    ACTION,
+    ACTION_SIGNALS,
     DONE,
     EPISODE,
     FOLLOWER,
@@ -37,12 +44,13 @@ from ssm_imitation.keys import (
     OBSERVATION,
     POS,
     SIGNALS,
+    SIM_STATE,
     TIME,
     TORQUE,
     TRUNCATED,
 )
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 POSE_DIM = 7  # pos (m) + quaternion (w, x, y, z)
 TIME_TOL_S = 1e-4  # allowed |time - k * control_period| (s)
 # How far a recorded signal may pass the robot's limits. MuJoCo's joint limits are soft (a joint
@@ -62,8 +70,9 @@ def key_name(key) -> str:
     return "/".join(key) if isinstance(key, tuple) else str(key)
 
 
-def step_schema(obs_signals: Sequence[str], object_names: Sequence[str]) -> dict:
-    """{key: (feature shape, dtype)} of one step, for the given observation signals and objects."""
+def step_schema(obs_signals: Sequence[str], object_names: Sequence[str], state_dim: int | None = None) -> dict:
+    """{key: (feature shape, dtype)} of one step, for the given observation signals, objects and
+    MuJoCo state width (None: SIM_STATE's shape is given as (None,), any width)."""
     obs_signals = list(obs_signals)
     unknown = [s for s in obs_signals if s not in SIGNALS]
     if not obs_signals or unknown:
@@ -72,6 +81,8 @@ def step_schema(obs_signals: Sequence[str], object_names: Sequence[str]) -> dict
         EPISODE: ((), torch.int64),
         TIME: ((1,), torch.float32),
         OBSERVATION: ((N_AXES * len(obs_signals),), torch.float32),
+        ACTION: ((N_AXES * len(ACTION_SIGNALS),), torch.float32),
+        SIM_STATE: ((state_dim,), torch.float64),
         IS_INIT: ((1,), torch.bool),
         (NEXT, DONE): ((1,), torch.bool),
         (NEXT, TRUNCATED): ((1,), torch.bool),
@@ -94,11 +105,19 @@ def object_names(td: TensorDictBase) -> list[str]:
     return sorted(objects.keys())
 
 
-def check_layout(td: TensorDictBase, obs_signals: Sequence[str], objects: Sequence[str], where: str) -> None:
-    """Raise DatasetError unless `td` (batch [N]) has exactly the schema's keys, shapes and dtypes."""
+def state_dim(td: TensorDictBase) -> int | None:
+    """Width of SIM_STATE in `td` (None if it has none or not as [N, S])."""
+    state = td.get(SIM_STATE, None)
+    return int(state.shape[-1]) if state is not None and state.ndim == 2 and state.shape[-1] > 0 else None
+
+
+def check_layout(td: TensorDictBase, obs_signals: Sequence[str], objects: Sequence[str], where: str,
+                 sim_state_dim: int | None = None) -> None:
+    """Raise DatasetError unless `td` (batch [N]) has exactly the schema's keys, shapes and dtypes
+    (SIM_STATE `sim_state_dim` wide; None: any width >= 1)."""
     if td.batch_dims != 1:
         raise DatasetError(f"{where}: batch size must be [T], got {list(td.batch_size)}")
-    schema = step_schema(obs_signals, objects)
+    schema = step_schema(obs_signals, objects, sim_state_dim or state_dim(td) or 1)
     present = set(td.keys(include_nested=True, leaves_only=True))
     missing = [key_name(k) for k in schema if k not in present]
     extra = sorted(key_name(k) for k in present if k not in schema)
@@ -118,17 +137,23 @@ def observation_from(td: TensorDictBase, obs_signals: Sequence[str]) -> torch.Te
     return torch.cat([td.get((FOLLOWER, s)) for s in obs_signals], dim=-1)
 
 
+def action_from(td: TensorDictBase) -> torch.Tensor:
+    """ACTION, the training target: the leader's angles (rad) then torques (N*m) ([..., 16]); the
+    target `train.horizon` steps ahead of step t is ACTION at t + horizon."""
+    return torch.cat([td.get((LEADER, s)) for s in ACTION_SIGNALS], dim=-1)
+
+
 def check_episode(td: TensorDictBase, index: int, obs_signals: Sequence[str], control_period: float,
-                  objects: Sequence[str] | None = None) -> None:
+                  objects: Sequence[str] | None = None, sim_state_dim: int | None = None) -> None:
     """Raise DatasetError unless `td` is one valid episode (batch [T], T >= 1) with index `index`.
 
     Checks the layout, the episode index, the init/done/truncated flags, the time base
     (k * control_period s), the values (`check_values`) and that OBSERVATION is made of the
-    follower signals.
-    `objects`: the object names it must hold (None: whatever it holds).
+    follower signals and ACTION of the leader's. `objects`, `sim_state_dim`: the object names and
+    SIM_STATE width it must have (None: whatever it holds).
     """
     where = f"episode {index}"
-    check_layout(td, obs_signals, object_names(td) if objects is None else objects, where)
+    check_layout(td, obs_signals, object_names(td) if objects is None else objects, where, sim_state_dim)
     n = td.batch_size[0]
     if n < 1:
         raise DatasetError(f"{where}: has no steps")
@@ -153,6 +178,8 @@ def check_episode(td: TensorDictBase, index: int, obs_signals: Sequence[str], co
     check_values(td, where)
     if not torch.equal(td.get(OBSERVATION), observation_from(td, obs_signals)):
         raise DatasetError(f"{where}: {OBSERVATION!r} is not the follower signals {list(obs_signals)} concatenated")
+    if not torch.equal(td.get(ACTION), action_from(td)):
+        raise DatasetError(f"{where}: {ACTION!r} is not the leader signals {list(ACTION_SIGNALS)} concatenated")
 
 
 def check_values(td: TensorDictBase, where: str) -> None:

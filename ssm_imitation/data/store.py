@@ -42,6 +42,7 @@ from ssm_imitation.data.schema import (
     check_values,
     key_name,
     object_names,
+    state_dim,
     step_schema,
 )
 from ssm_imitation.keys import EPISODE, IS_INIT
@@ -248,10 +249,11 @@ class EpisodeWriter:
         if final.exists():
             raise DatasetError(f"episode {index} is already written in {self.folder}; resume skips done_indices()")
         done = self.done_indices()
-        objects = _read_json(self.episodes_dir / f"{done[0]:06d}" / INFO_JSON)["objects"] if done else None
-        check_episode(td, index, self.meta["collect"]["obs_signals"], self.meta["task"]["control_period"], objects)
+        first = _read_json(self.episodes_dir / f"{done[0]:06d}" / INFO_JSON) if done else {}
+        check_episode(td, index, self.meta["collect"]["obs_signals"], self.meta["task"]["control_period"],
+                      first.get("objects"), first.get("sim_state_dim"))
         info = {**_check_info(info, index), "index": index, "length": int(td.batch_size[0]),
-                "objects": object_names(td)}
+                "objects": object_names(td), "sim_state_dim": state_dim(td)}
         with atomic_path(final) as tmp:
             td.memmap(prefix=tmp)
             atomic_write_json(tmp / INFO_JSON, info)
@@ -310,7 +312,8 @@ def _finalize(folder: Path) -> None:
     for i in range(n):
         path = episodes_dir / f"{i:06d}"
         td = _load_td(path)
-        check_episode(td, i, obs_signals, period, object_names(tds[0]) if tds else None)
+        check_episode(td, i, obs_signals, period, object_names(tds[0]) if tds else None,
+                      state_dim(tds[0]) if tds else None)
         tds.append(td)
         infos.append(_read_json(path / INFO_JSON))
     perm = numpy_rng(meta["seed"], "split").permutation(n)
@@ -326,7 +329,8 @@ def _finalize(folder: Path) -> None:
     with atomic_path(data) as tmp:
         torch.cat(tds).memmap(prefix=tmp)
     objects = object_names(tds[0])
-    schema = {key_name(k): [list(shape), str(dtype)] for k, (shape, dtype) in step_schema(obs_signals, objects).items()}
+    schema = {key_name(k): [list(shape), str(dtype)]
+              for k, (shape, dtype) in step_schema(obs_signals, objects, state_dim(tds[0])).items()}
     atomic_write_json(folder / META_JSON, {
         **meta, "n_steps": starts[-1], "n_train": n_train, "objects": objects, "episodes": episodes,
         "split": split, "schema": schema, "files": _file_records(data)})
@@ -374,8 +378,9 @@ def load_demos(folder, expect: Mapping | None = None) -> Demos:
         raise DatasetError(f"no demonstration set at {folder} (no {META_JSON})")
     meta = _read_json(folder / META_JSON)
     if meta.get("schema_version") != SCHEMA_VERSION:
-        raise DatasetError(f"{folder / META_JSON}: schema version {meta.get('schema_version')!r}, "
-                           f"this code reads {SCHEMA_VERSION}")
+        raise DatasetError(f"{folder / META_JSON}: schema version {meta.get('schema_version')!r}, this code reads "
+                           f"{SCHEMA_VERSION} (version 2 added 'action' and 'sim_state'); collect the set again: "
+                           "demo_folder() names a new folder for this version")
     for dotted in (*REQUIRED_META, "n_steps", "objects", "episodes", "split", "files"):
         _get(meta, dotted)
     if expect:  # may hold DictConfig subtrees, e.g. {"task": cfg.task}, resolved against their own root

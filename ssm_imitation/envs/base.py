@@ -26,9 +26,14 @@ from robosuite.utils.observables import Observable, sensor
 
 from ssm_imitation import keys
 from ssm_imitation.config import episode_steps
+from ssm_imitation.control.composite import NAME as CONTROLLER
+from ssm_imitation.control.composite import ROBOT
 from ssm_imitation.envs import detect
 from ssm_imitation.envs.scene import Scene, sample_scene, scene_ranges
 from ssm_imitation.robot.crane_x7 import TABLE_HEIGHT as TABLE_TOP_Z  # world height of the table top (m)
+from ssm_imitation.robot.crane_x7 import CraneX7Gripper
+
+GRIPPER = CraneX7Gripper.__name__  # the one supported pairing: ROBOT with GRIPPER under CONTROLLER
 
 TABLE_FULL_SIZE = (0.8, 0.8, 0.05)  # table (x, y, thickness) (m)
 BASE_FROM_BACK_EDGE = 0.06  # robot base centre from the table's back edge (m)
@@ -56,10 +61,14 @@ class Outcome:
         return self.failure_kind is None if self.success is None else self.success
 
 
+ROBOT_PREFIX = "robot0_"  # robosuite's naming prefix of the env's one robot (robot_model.naming_prefix)
+
+
 def signal_obs_name(side: str, signal: str) -> str:
-    """robosuite observable name of one controller signal, e.g. "follower_torque"."""
+    """robosuite observable name of one controller signal, e.g. "robot0_follower_torque" (with the
+    robot's prefix, as robosuite names proprioception and robomimic's env wrapper expects)."""
     keys.signal_key(side, signal)  # validates
-    return f"{side}_{signal}"
+    return f"{ROBOT_PREFIX}{side}_{signal}"
 
 
 def pose_obs_name(obj: str) -> str:
@@ -70,14 +79,35 @@ def pose_obs_name(obj: str) -> str:
 class TaskEnv(ManipulationEnv):
     """A task on the table for one CRANE-X7 under the BILATERAL controller.
 
+    Takes robosuite's constructor arguments (those of its stock manipulation envs, e.g. Lift),
+    with these task-specific meanings and defaults:
+
     Args:
-        robots: robosuite robot name ("CraneX7").
+        robots: "CraneX7" (the only robot; with its gripper and the BILATERAL controller).
+        controller_configs: None (the robot's BILATERAL default) or a BILATERAL composite config,
+            e.g. `load_composite_controller_config(controller="BILATERAL")`.
+        use_camera_obs: add `<camera>_image` observations (H x W x 3 uint8, robosuite's image
+            convention), as the stock envs do; off by default (the encoders are blind).
+        use_object_obs: add the object pose observation `<object>_pose` [7] (object tasks).
+        reward_scale: the reward's maximum (1 on success); None leaves it unscaled.
+        reward_shaping: dense staged reward in [0, 1) before success (see `staged_reward`); else
+            sparse: 1 when `_check_success()`, 0 otherwise.
+        has_offscreen_renderer: build an offscreen renderer (frames via env.sim.render); None
+            builds one when `use_camera_obs` needs it.
+        control_freq: model control rate (Hz); the same as `control_period` = 1 / control_freq.
+            Default: the task's control_period (10 Hz).
+        horizon: episode limit (model steps); default the task's max_duration at the control
+            period (`ssm_imitation.config.episode_steps`).
+        hard_reset: reload the model at every reset (robosuite's default is True; here False:
+            a reset restores the state without recompiling the XML).
+        camera_names, camera_heights, camera_widths, camera_depths, camera_segmentations,
+        initialization_noise, gripper_types, base_types, env_configuration, lite_physics,
+        has_renderer, render_camera, render_collision_mesh, render_visual_mesh,
+        render_gpu_device_id, renderer, renderer_config, ignore_done: as in robosuite.
+        seed: seed of the env's generator (object placement); `reset(seed=...)` reseeds.
         task_cfg: the task config (mapping with the keys of conf/task/*.yaml); None takes the
             packaged one (`ssm_imitation.config.default_config("task", task_name)`).
         control_period: model period (s) overriding task_cfg["control_period"] (e.g. 0.025).
-        controller_configs: robosuite composite controller config (the BILATERAL one).
-        seed: seed of the env's generator (object placement); `reset(seed=...)` reseeds.
-        has_offscreen_renderer: build an offscreen renderer (frames via env.sim.render).
     Subclasses set `task_name` and, for object tasks, build `self.item` in `_load_objects`.
     """
 
@@ -87,16 +117,39 @@ class TaskEnv(ManipulationEnv):
     def __init__(
         self,
         robots="CraneX7",
+        env_configuration="default",
+        controller_configs=None,
+        gripper_types="default",
+        base_types="default",
+        initialization_noise=None,
+        use_camera_obs=False,
+        use_object_obs=True,
+        reward_scale=1.0,
+        reward_shaping=False,
+        has_renderer=False,
+        has_offscreen_renderer=None,
+        render_camera="frontview",
+        render_collision_mesh=False,
+        render_visual_mesh=True,
+        render_gpu_device_id=-1,
+        control_freq=None,
+        lite_physics=True,
+        horizon=None,
+        ignore_done=False,
+        hard_reset=False,
+        camera_names="agentview",
+        camera_heights=256,
+        camera_widths=256,
+        camera_depths=False,
+        camera_segmentations=None,
+        renderer="mjviewer",
+        renderer_config=None,
+        seed=None,
         *,
         task_cfg=None,
         control_period: float | None = None,
-        controller_configs=None,
-        seed: int | None = None,
-        has_renderer: bool = False,
-        has_offscreen_renderer: bool = False,
-        render_camera: str = "frontview",
-        renderer: str = "mjviewer",
     ):
+        self._check_pairing(robots, controller_configs, gripper_types)
         if task_cfg is None:
             from ssm_imitation.config import default_config
 
@@ -107,7 +160,7 @@ class TaskEnv(ManipulationEnv):
             name = type(self).__name__
             raise ValueError(f"task config for {name} lacks {missing} (see conf/task/{self.task_name}.yaml)")
         self.task_cfg = task
-        self.control_period = float(task["control_period"] if control_period is None else control_period)
+        self.control_period = self._period(task, control_period, control_freq)
         self.max_duration = float(task["max_duration"])
         if self.control_period <= 0 or self.max_duration <= 0:
             raise ValueError(
@@ -115,6 +168,8 @@ class TaskEnv(ManipulationEnv):
             )
         self.scene_ranges = scene_ranges(task["scene"])  # checked now: a clear error before the model is built
         self.scene: Scene | None = None  # this trial's draw (set at reset)
+        self.use_object_obs = bool(use_object_obs)
+        self.reward_scale, self.reward_shaping = reward_scale, bool(reward_shaping)
         self.base_pos = np.array([-TABLE_FULL_SIZE[0] / 2 + BASE_FROM_BACK_EDGE, 0.0, TABLE_TOP_Z])
         self.item = None  # the task's free object (MujocoXMLObject), None for the motion-only tasks
         self.item_name = None
@@ -122,20 +177,60 @@ class TaskEnv(ManipulationEnv):
         self.history = detect.TrialHistory()
         super().__init__(
             robots=robots,
+            env_configuration=env_configuration,
             controller_configs=controller_configs,
-            initialization_noise=None,
-            use_camera_obs=False,
+            base_types=base_types,
+            gripper_types=gripper_types,
+            initialization_noise=initialization_noise,
+            use_camera_obs=use_camera_obs,
             has_renderer=has_renderer,
-            has_offscreen_renderer=has_offscreen_renderer,
+            has_offscreen_renderer=bool(use_camera_obs) if has_offscreen_renderer is None else has_offscreen_renderer,
             render_camera=render_camera,
+            render_collision_mesh=render_collision_mesh,
+            render_visual_mesh=render_visual_mesh,
+            render_gpu_device_id=render_gpu_device_id,
             control_freq=1.0 / self.control_period,
-            lite_physics=True,
-            horizon=episode_steps(self.max_duration, self.control_period),
-            ignore_done=False,
-            hard_reset=False,
+            lite_physics=lite_physics,
+            horizon=episode_steps(self.max_duration, self.control_period) if horizon is None else int(horizon),
+            ignore_done=ignore_done,
+            hard_reset=hard_reset,
+            camera_names=camera_names,
+            camera_heights=camera_heights,
+            camera_widths=camera_widths,
+            camera_depths=camera_depths,
+            camera_segmentations=camera_segmentations,
             renderer=renderer,
+            renderer_config=renderer_config,
             seed=seed,
         )
+
+    @staticmethod
+    def _period(task: dict, control_period: float | None, control_freq: float | None) -> float:
+        """The model period (s) from `control_period` (s), robosuite's `control_freq` (Hz) or the task's."""
+        if control_freq is not None:
+            if not float(control_freq) > 0:
+                raise ValueError(f"control_freq must be > 0 Hz, got {control_freq}")
+            from_freq = 1.0 / float(control_freq)
+            if control_period is not None and abs(float(control_period) - from_freq) > 1e-9:
+                raise ValueError(f"control_period={control_period} s and control_freq={control_freq} Hz disagree; give one")
+            return from_freq
+        return float(task["control_period"] if control_period is None else control_period)
+
+    def _check_pairing(self, robots, controller_configs, gripper_types) -> None:
+        """One CraneX7 with its gripper under BILATERAL, else a one-line ValueError naming the pairing."""
+        name = type(self).__name__
+        robot_list = list(robots) if isinstance(robots, (list, tuple)) else [robots]
+        if robot_list != [ROBOT]:
+            raise ValueError(f"{name} runs one {ROBOT} under the {CONTROLLER} controller; robots={robots!r} is not supported")
+        configs = controller_configs if isinstance(controller_configs, (list, tuple)) else [controller_configs]
+        kinds = [c.get("type") if isinstance(c, dict) else c for c in configs if c is not None]
+        if any(k != CONTROLLER for k in kinds):
+            raise ValueError(f"{name} needs the {CONTROLLER} controller, got {kinds}; leave controller_configs unset "
+                             f"or pass load_composite_controller_config(controller={CONTROLLER!r})")
+        grippers = gripper_types if isinstance(gripper_types, (list, tuple)) else [gripper_types]
+        if any(g not in ("default", GRIPPER) for g in grippers):
+            raise ValueError(f"{name} needs the {GRIPPER} (axis 8 of {CONTROLLER}); gripper_types={gripper_types!r} "
+                             "is not supported")
 
     # ----- model -----------------------------------------------------------------------------
     def world(self, xy_base) -> np.ndarray:
@@ -194,8 +289,10 @@ class TaskEnv(ManipulationEnv):
     def _setup_observables(self):
         observables = super()._setup_observables()
         for obs in observables.values():  # the robot's proprio: the controller signals replace them
-            obs.set_enabled(False)
+            if obs.modality != "image":  # camera images (use_camera_obs) stay, as in the stock envs
+                obs.set_enabled(False)
         rate = 1.0 / self.control_period
+        assert self.robots[0].robot_model.naming_prefix == ROBOT_PREFIX
         for side in (keys.FOLLOWER, keys.LEADER):
             for signal in keys.SIGNALS:
                 name = signal_obs_name(side, signal)
@@ -206,7 +303,7 @@ class TaskEnv(ManipulationEnv):
 
                 read.__name__ = name
                 observables[name] = Observable(name=name, sensor=read, sampling_rate=rate)
-        if self.item is not None:
+        if self.item is not None and self.use_object_obs:
             name = pose_obs_name(self.item_name)
 
             @sensor(modality="object")
@@ -231,8 +328,11 @@ class TaskEnv(ManipulationEnv):
 
     def _reset_internal(self):
         super()._reset_internal()
-        self.scene = sample_scene(self.scene_ranges, self.rng)
-        self._apply_scene(self.scene)
+        if self.deterministic_reset:  # robosuite's reset_from_xml_string: the loaded model is the scene
+            self.scene = None
+        else:
+            self.scene = sample_scene(self.scene_ranges, self.rng)
+            self._apply_scene(self.scene)
         if self.item is not None:
             self._item_start = self.sim.data.qpos[self._item_qpos[0] : self._item_qpos[0] + 3].copy()
         self.robots[0].composite_controller.sync()  # signals valid at t = 0 (sync runs mj_forward)
@@ -295,16 +395,39 @@ class TaskEnv(ManipulationEnv):
         self.robots[0].control(action, policy_step=policy_step)
 
     def _post_action(self, action):
-        """Saturation flag, horizon, and the trial outcome (one contact query)."""
+        """Saturation flag, horizon, and the trial outcome (one contact query) with its reward."""
         self.history.count_period(bool(self.robots[0].composite_controller.saturated()))
         self.done = self.timestep >= self.horizon and not self.ignore_done
         outcome = self.outcome()
-        return float(bool(outcome.success)), self.done, {"success": bool(outcome.success),
-                                                        "failure_kind": outcome.failure_kind}
+        return self._reward(outcome), self.done, {"success": bool(outcome.success),
+                                                 "failure_kind": outcome.failure_kind}
 
     def reward(self, action=None) -> float:
-        """1.0 when the task succeeds, else 0.0."""
-        return float(bool(self.outcome().success))
+        """robosuite's reward of the current state: sparse 1 on success (`_check_success`), else 0;
+        with `reward_shaping`, `staged_reward()` before success. Scaled to `reward_scale`."""
+        return self._reward(self.outcome())
+
+    def _reward(self, outcome: Outcome) -> float:
+        r = 1.0 if outcome.success else (self.staged_reward() if self.reward_shaping else 0.0)
+        return r if self.reward_scale is None else r * float(self.reward_scale)
+
+    def _check_success(self) -> bool:
+        """robosuite's success test: the task's one rule, `outcome().success` (False for the
+        motion-only tasks, which have no success criterion)."""
+        return bool(self.outcome().success)
+
+    def staged_reward(self) -> float:
+        """Dense reward in [0, 1) (object tasks; 0 for the motion-only tasks), as robosuite's stock
+        envs stage it: reach 0.25 (1 - tanh(10 d)), d = grip site to object centre (m); grasp 0.25
+        while the gripper touches the object; place 0.5 (1 - tanh(10 p)), p = horizontal distance
+        of the object centre from the target centre (m). Success gives 1 (`reward`)."""
+        if self.item is None:
+            return 0.0
+        gripper = self.robots[0].gripper["right"]
+        d = self._gripper_to_target(gripper, self.item.root_body, target_type="body", return_distance=True)
+        touching = self._item_contacts()[0]
+        p = float(np.linalg.norm((self.item_pose()[:3] - self.target_centre())[:2]))
+        return 0.25 * (1.0 - np.tanh(10.0 * d)) + 0.25 * float(touching) + 0.5 * (1.0 - np.tanh(10.0 * p))
 
     # ----- what the trial looks like ---------------------------------------------------------
     def signals(self) -> dict:
@@ -370,9 +493,13 @@ class TaskEnv(ManipulationEnv):
         """Whether an object centre at `pos` (m, world) is above the task's target footprint."""
         raise NotImplementedError
 
+    def target_centre(self) -> np.ndarray:
+        """World point (m) where the object's centre rests when it stands upright in the target."""
+        raise NotImplementedError(f"{type(self).__name__} has no target")
+
     def _in_target(self, pos: np.ndarray) -> bool:
         """Whether an object centre at `pos` (m, world) rests in the task's target."""
-        raise NotImplementedError
+        raise NotImplementedError(f"{type(self).__name__} has no target")
 
     def object_state(self) -> detect.ObjectState:
         """The item's state for the detectors, from the current simulation state."""

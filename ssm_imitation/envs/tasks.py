@@ -79,9 +79,11 @@ class CupPlacing(TaskEnv):
         origin = self.target_origin if self.fixture is not None else self._nominal_target
         return origin + np.array([0.0, 0.0, self._surface if self.fixture is not None else 0.0])
 
+    def target_centre(self):
+        return self.target_pos - self.item_bottom  # upright resting centre
+
     def _in_target(self, pos):
-        centre = self.target_pos - self.item_bottom  # upright resting centre
-        return inside_box(pos, centre, [self.target_half_side, self.target_half_side, RESTING_TOLERANCE])
+        return inside_box(pos, self.target_centre(), [self.target_half_side, self.target_half_side, RESTING_TOLERANCE])
 
     def _over_target(self, pos):
         return inside_box(pos[:2], self.target_pos[:2], [self.target_half_side] * 2)
@@ -125,9 +127,11 @@ class CaseLoading(TaskEnv):
         """Centre of this trial's inner floor surface (m, world)."""
         return self.target_origin + self._floor_top
 
+    def target_centre(self):
+        return self.case_floor_top - self.item_bottom  # upright resting centre on the floor
+
     def _in_target(self, pos):
-        centre = self.case_floor_top - self.item_bottom  # upright resting centre on the floor
-        return inside_box(pos, centre, [*self.case_inner_half, RESTING_TOLERANCE])
+        return inside_box(pos, self.target_centre(), [*self.case_inner_half, RESTING_TOLERANCE])
 
     def _over_target(self, pos):
         return inside_box(pos[:2], self.case_floor_top[:2], self.case_inner_half)

@@ -7,7 +7,8 @@ Per step (one model control period), float32:
                  ([16] for the default (pos, torque))
   ("objects", name)  [7]  object pose: centre (m) + quaternion (w, x, y, z) (object tasks only)
   "time"  [1]  s since the trial began
-  "reward"  [1]  1.0 on success, else 0.0
+  ("pixels", camera)  [H, W, 3] uint8  camera images, when the task env has `use_camera_obs`
+  "reward"  [1]  the task env's reward (sparse: 1.0 on success, else 0.0; or shaped)
 Action [16]: leader angles (rad, bounded by the joint ranges) and leader torques (N*m, bounded by
 the servo torque limits) of the 8 axes.
 """
@@ -42,7 +43,8 @@ class TaskTorchRLEnv(EnvBase):
             raise ValueError(f"obs_signals must be a non-empty list from {keys.SIGNALS}, got {list(obs_signals)}")
         self.task_env = env
         self.obs_signals = tuple(obs_signals)
-        self._object_names = tuple(env.object_poses())
+        self._object_names = tuple(env.object_poses()) if env.use_object_obs else ()
+        self._cameras = tuple(env.camera_names) if env.use_camera_obs else ()
         n, f32 = keys.N_AXES, torch.float32
         sides = {
             side: Composite({s: Unbounded(shape=(n,), dtype=f32) for s in keys.SIGNALS})
@@ -55,6 +57,10 @@ class TaskTorchRLEnv(EnvBase):
         }
         if self._object_names:
             obs[keys.OBJECTS] = Composite({name: Unbounded(shape=(7,), dtype=f32) for name in self._object_names})
+        if self._cameras:
+            obs[keys.PIXELS] = Composite({
+                cam: Bounded(low=0, high=255, shape=(h, w, 3), dtype=torch.uint8)
+                for cam, h, w in zip(self._cameras, env.camera_heights, env.camera_widths)})
         self.observation_spec = Composite(obs)
         low, high = env.robots[0].composite_controller.action_limits  # joint ranges, torque limits
         self.action_spec = Bounded(
@@ -77,6 +83,9 @@ class TaskTorchRLEnv(EnvBase):
         out[keys.TIME] = t([self.task_env.cur_time])
         if self._object_names:
             out[keys.OBJECTS] = {name: t(obs[pose_obs_name(name)]) for name in self._object_names}
+        if self._cameras:
+            out[keys.PIXELS] = {cam: torch.from_numpy(np.ascontiguousarray(obs[f"{cam}_image"]))
+                                for cam in self._cameras}
         return TensorDict(out, batch_size=[])
 
     @staticmethod

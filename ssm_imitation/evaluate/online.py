@@ -289,14 +289,14 @@ def _check_seeds_disjoint(seeds: list[int], demos) -> None:
 
 def evaluate_online(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cfg: DictConfig,
                     encoder: TensorDictModuleBase, demos, run_dir, *, seed: int, obs_signals: Sequence[str],
-                    label: str) -> dict:
+                    label: str, logger=None) -> dict:
     """Run `evaluate.trials` closed-loop trials of `encoder` on the task; write the outputs.
 
     `demos` (a `Demos`, or None) gives the demonstration seeds (kept apart from the trials') and the
     references of the trajectory metrics; `label` names the row (`model_label`). Writes under
     `run_dir/online/`: `table.md` (Table II row + details), `trials.csv` / `trials.json` (per
-    trial), `summary.json`, `reference_vs_follower.png`, and `trial.mp4` when `evaluate.video`.
-    Returns the summary dict.
+    trial), `summary.json`, `reference_vs_follower.png`, and `trial.mp4` when `evaluate.video`
+    (also given to `logger`, a TorchRL logger, as the video "online/trial"). Returns the summary dict.
     """
     ev = evaluate_cfg
     period = execution_period(task_cfg.control_period, ev.control_period)
@@ -353,6 +353,8 @@ def evaluate_online(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cf
         plot_envelope(out / "envelope.png", envelope, {k: v["observation"] for k, v in traces.items()})
     if frames:
         write_video(out / "trial.mp4", frames, fps=1.0 / period)
+        if logger is not None:  # TorchRL's video layout: [N, T, C, H, W] uint8
+            logger.log_video("online/trial", torch.from_numpy(np.stack(frames)).permute(0, 3, 1, 2)[None], step=0)
     log.info("online %s: %s/%d successes, results in %s", task_cfg.name, row["successes"], len(trials), out)
     return summary
 

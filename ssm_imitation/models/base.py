@@ -65,6 +65,11 @@ class Encoder(TensorDictModuleBase):
         y, nxt = self._sequence(x[:, None], reset[:, None], state)
         return y[:, 0], {k: v[:, 0] for k, v in nxt.items()}
 
+    def export_step(self, x: torch.Tensor, reset: torch.Tensor, state: dict[str, torch.Tensor]):
+        """`_step` in ops that `torch.export` traces (no data-dependent branch, no numba); the same
+        numbers. Used by `ssm_imitation.policy.export`."""
+        return self._step(x, reset, state)
+
     # buffers a checkpoint may lack (written before they existed): their defaults mean "unbounded"
     OPTIONAL_BUFFERS = ("act_lo", "act_hi", "obs_clip")
 

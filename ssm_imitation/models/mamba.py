@@ -31,7 +31,7 @@ from torch import nn
 
 from ssm_imitation.keys import MAMBA_CONV, MAMBA_SSM
 from ssm_imitation.models.base import Encoder
-from ssm_imitation.models.selective_scan import _phi, selective_scan
+from ssm_imitation.models.selective_scan import _phi, selective_scan, selective_scan_torch
 
 A_GEOMETRIC_RATIO = 0.4  # default ratio between successive fixed A entries over the state axes
 
@@ -107,7 +107,7 @@ class MambaBlock(nn.Module):
         conv0 = conv0 * (~reset[:, 0]).to(x.dtype)[:, None, None]
         ext = torch.cat([conv0.transpose(1, 2), x], dim=1)  # [B, K-1+T, C]
         taps = [ext[:, j:j + nt] for j in range(k)]  # tap j holds the input of step t-K+1+j
-        if bool(reset[:, 1:].any()):  # an episode starts inside a row: hide the inputs before it
+        if nt > 1 and bool(reset[:, 1:].any()):  # an episode starts inside a row: hide the inputs before it
             t_idx = torch.arange(nt)
             seg_start = torch.where(reset, t_idx, -k).cummax(dim=1).values  # last reset at or before t
             taps = [tap * (t_idx - (k - 1) + j >= seg_start).to(x.dtype)[..., None] for j, tap in enumerate(taps)]
@@ -120,15 +120,16 @@ class MambaBlock(nn.Module):
             y = y + taps[j] * w[:, j]
         return y, state
 
-    def forward(self, u, reset, h0, conv0):
-        """u [B, T, d_model] -> (u + block(u) [B, T, d_model], h trace [B, T, C, N], conv state [B, T, C, K-1])."""
+    def forward(self, u, reset, h0, conv0, scan=selective_scan):
+        """u [B, T, d_model] -> (u + block(u) [B, T, d_model], h trace [B, T, C, N], conv state [B, T, C, K-1]).
+        `scan`: the selective scan (`selective_scan_torch` for torch.export)."""
         xz = self.in_proj(u)
         x, z = (xz.chunk(2, dim=-1) if self.gmlp else (xz, None))
         x, conv_next = self._conv(x, reset, conv0)
         x = F.silu(x)
         dt, b, c = self.x_proj(x).split([self.dt_rank, self.d_state, self.d_state], dim=-1)
         delta = F.softplus(self.dt_proj(dt))
-        y, hs = selective_scan(x, delta, self.A, b, c, h0, reset)
+        y, hs = scan(x, delta, self.A, b, c, h0, reset)
         y = y + self.D * x
         if self.gmlp:
             y = y * F.silu(z)
@@ -160,14 +161,19 @@ class Mamba(Encoder):
         return {MAMBA_SSM: ((self.n_blocks, self.d_inner, self.d_state), None),
                 MAMBA_CONV: ((self.n_blocks, self.d_inner, self.d_conv - 1), None)}
 
-    def _sequence(self, x, reset, state):
+    def _sequence(self, x, reset, state, scan=selective_scan):
         u = self.inp(x)
         hs, convs = [], []
         for i, block in enumerate(self.blocks):
-            u, h, c = block(u, reset, state[MAMBA_SSM][:, i], state[MAMBA_CONV][:, i])
+            u, h, c = block(u, reset, state[MAMBA_SSM][:, i], state[MAMBA_CONV][:, i], scan)
             hs.append(h)
             convs.append(c)
         return self.head(u), {MAMBA_SSM: torch.stack(hs, 2), MAMBA_CONV: torch.stack(convs, 2)}
+
+    def export_step(self, x, reset, state):
+        """Step mode in plain torch (the torch scan, no numba): what `torch.export` traces."""
+        y, nxt = self._sequence(x[:, None], reset[:, None], state, scan=selective_scan_torch)
+        return y[:, 0], {k: v[:, 0] for k, v in nxt.items()}
 
     def _step(self, x, reset, state):
         if self.training or torch.is_grad_enabled():

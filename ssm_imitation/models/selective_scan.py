@@ -190,3 +190,17 @@ def selective_scan(x, delta, A, B, C, h0=None, reset=None):
         raise ValueError("selective_scan needs A != 0 (Bbar = expm1(delta A) / A * B)")
     y, hs = _SelectiveScan.apply(x, delta, A.T, B, C, h0.transpose(1, 2), reset.to(torch.bool))
     return y, hs.transpose(2, 3)
+
+
+def selective_scan_torch(x, delta, A, B, C, h0, reset):
+    """`selective_scan` in plain torch ops, a loop over T (no numba, no custom autograd): the form
+    that `torch.export` traces (step mode, T = 1). Same arguments (h0 and reset required), same
+    numbers up to rounding (Bbar x = expm1(delta A) / A * B * x)."""
+    keep = (~reset).to(x.dtype)[..., None, None]  # [B, T, 1, 1]
+    h, ys, hs = h0, [], []
+    for t in range(x.shape[1]):
+        z = delta[:, t, :, None] * A  # [B, D, N]
+        h = torch.exp(z) * h * keep[:, t] + torch.expm1(z) / A * B[:, t, None, :] * x[:, t, :, None]
+        ys.append((h * C[:, t, None, :]).sum(-1))
+        hs.append(h)
+    return torch.stack(ys, 1), torch.stack(hs, 1)

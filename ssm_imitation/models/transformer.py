@@ -101,7 +101,9 @@ class Transformer(Encoder):
         start = torch.maximum(first, e_t - cap + 1)  # first row of t's window
         new_fill = (e_t - first + 1).clamp(max=cap)
         windows = ext.unfold(1, cap, 1)[:, 1:].transpose(2, 3)  # [B, T, cap, obs]: rows e_t - cap + 1 .. e_t
-        if bool((start == first).all()):  # no window is cut by the capacity: one causal pass
+        # no window is cut by the capacity: one causal pass (a data-dependent branch: torch.export
+        # traces the general one below, which gives the same numbers)
+        if not torch.compiler.is_compiling() and bool((start == first).all()):
             m = int((cap - first[:, 0]).clamp(min=0).max())  # buffer rows any row still needs
             rows = ext[:, cap - m:]
             buf_start = (cap - fill - (cap - m)).expand(m, nb).T

@@ -23,6 +23,7 @@ from tensordict import TensorDict
 
 from ssm_imitation.config import SIM_DT_S
 from ssm_imitation.keys import (
+    ACTION,
     DONE,
     EPISODE,
     FOLLOWER,
@@ -33,6 +34,7 @@ from ssm_imitation.keys import (
     OBJECTS,
     OBSERVATION,
     SIGNALS,
+    SIM_STATE,
     TIME,
     TRUNCATED,
 )
@@ -111,7 +113,7 @@ class Teleoperation:
 
     def run(self, seed: int, on_period=None) -> Attempt:
         """One trial with `seed` (scene and operator variation); `on_period(k, operator)` after each period."""
-        from ssm_imitation.data import observation_from
+        from ssm_imitation.data import action_from, observation_from
         from ssm_imitation.teleop.operator import Operator
 
         env = self.env
@@ -131,6 +133,7 @@ class Teleoperation:
         n = self.max_steps + 1
         rec = {(side, s): np.zeros((n, N_AXES), np.float32) for side in (FOLLOWER, LEADER) for s in SIGNALS}
         objs = {name: np.zeros((n, 7), np.float32) for name in env.object_poses()}
+        states = np.zeros((n, env.sim.get_state().flatten().shape[0]))  # MuJoCo state (time, qpos, qvel)
         segment_starts: dict[str, float] = {}  # plan segment -> first control period it was under way (s)
 
         def record(k: int) -> None:  # the recording, not the operator, reads the object poses
@@ -140,6 +143,7 @@ class Teleoperation:
             poses = env.object_poses()
             for name, arr in objs.items():
                 arr[k] = poses[name]
+            states[k] = env.sim.get_state().flatten()
             segment_starts.setdefault(operator.segment, round(k * self.period, 6))
 
         record(0)
@@ -165,10 +169,12 @@ class Teleoperation:
                        TRUNCATED: ((torch.arange(t) == t - 1) & truncated).unsqueeze(-1)},
                 **{key: torch.from_numpy(arr[:t].copy()) for key, arr in rec.items()},
                 OBJECTS: {name: torch.from_numpy(arr[:t].copy()) for name, arr in objs.items()},
+                SIM_STATE: torch.from_numpy(states[:t].copy()),
             },
             batch_size=[t],
         )
         td.set(OBSERVATION, observation_from(td, self.obs_signals))
+        td.set(ACTION, action_from(td))
         info = {
             "time_scale": operator.time_scale,
             "grip_moment": operator.grip_moment,

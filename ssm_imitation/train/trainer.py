@@ -33,7 +33,7 @@ from tqdm.auto import tqdm
 
 from ssm_imitation.config import ConfigError
 from ssm_imitation.data.atomic import atomic_write_text
-from ssm_imitation.data.batching import leader_target, make_batch
+from ssm_imitation.data.batching import make_batch
 from ssm_imitation.keys import ACTION, EPISODE, OBSERVATION
 from ssm_imitation.models.sequence import eval_pass, final_state, run_sequence
 from ssm_imitation.seeding import derive_seed, numpy_rng
@@ -109,7 +109,7 @@ def split_train_val(train_ids: list[int], val_fraction: float, seed: int) -> tup
 def normalization_stats(episodes, horizon: int) -> tuple[torch.Tensor, ...]:
     """(obs_mean, obs_std, act_mean, act_std) [16] each over all steps with a target."""
     obs = torch.cat([ep[OBSERVATION] for ep in episodes])
-    act = torch.cat([leader_target(ep)[horizon:] for ep in episodes])
+    act = torch.cat([ep[ACTION][horizon:] for ep in episodes])
     return (obs.mean(0), obs.std(0, unbiased=False).clamp_min(STD_FLOOR),
             act.mean(0), act.std(0, unbiased=False).clamp_min(STD_FLOOR))
 
@@ -132,11 +132,13 @@ def _squared_error(model, pred: torch.Tensor, target: torch.Tensor, mask: torch.
     return diff[mask].pow(2).sum()
 
 
-def _train_epoch(model, optimizer, fit, tc, chunk: int | None, gen: torch.Generator) -> float:
-    """One pass over the fitting episodes; returns the mean normalised squared error."""
+def _train_epoch(model, optimizer, fit, tc, chunk: int | None, gen: torch.Generator) -> tuple[float, float]:
+    """One pass over the fitting episodes; returns the mean normalised squared error and the mean
+    global gradient norm before clipping."""
     model.train()
     order = torch.randperm(len(fit), generator=gen).tolist()
     total, count = 0.0, 0
+    norms = []
     params = [p for p in model.parameters() if p.requires_grad]
     for start in range(0, len(order), tc.batch_size):
         batch = make_batch([fit[i] for i in order[start:start + tc.batch_size]], tc.horizon)
@@ -161,12 +163,14 @@ def _train_epoch(model, optimizer, fit, tc, chunk: int | None, gen: torch.Genera
             (se / n).backward()
             se = se.detach()
             if tc.grad_clip is not None:
-                torch.nn.utils.clip_grad_norm_(params, tc.grad_clip)
+                norms.append(float(torch.nn.utils.clip_grad_norm_(params, tc.grad_clip)))
+            else:
+                norms.append(float(torch.nn.utils.get_total_norm([p.grad for p in params if p.grad is not None])))
             optimizer.step()
             total, count = total + se.item(), count + n
             if chunk:
                 state = final_state(model, out)
-    return total / count
+    return total / count, sum(norms) / len(norms)
 
 
 def perturb_inputs(model, obs: torch.Tensor, robust: DictConfig, gen: torch.Generator) -> torch.Tensor:
@@ -203,7 +207,7 @@ def execution_bounds(model, fit, horizon: int, robust: DictConfig) -> None:
     """Set the execution-time bounds of `train.robust` on `model`: commands within the fitting demos'
     [min, max] widened by `output_margin` of the range, normalised inputs within +- `input_clip`."""
     if robust.output_margin is not None:
-        act = torch.cat([leader_target(ep)[horizon:] for ep in fit])
+        act = torch.cat([ep[ACTION][horizon:] for ep in fit])
         lo, hi = act.min(0).values, act.max(0).values
         widen = float(robust.output_margin) * (hi - lo)
         model.bound_actions(lo - widen, hi + widen)
@@ -222,20 +226,23 @@ def validation_loss(model, episodes, horizon: int) -> float:
 
 def _write_loss_curve(run_dir: Path, history: list[dict]) -> None:
     buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=["epoch", "train_loss", "val_loss", "wall_s"])
+    writer = csv.DictWriter(buf, fieldnames=["epoch", "train_loss", "val_loss", "wall_s", "lr", "grad_norm"],
+                            extrasaction="ignore")
     writer.writeheader()
     writer.writerows(history)
     atomic_write_text(run_dir / LOSS_CSV, buf.getvalue())
 
 
 def train(train_cfg: DictConfig, model_cfg: DictConfig, window_cfg: DictConfig, demos, run_dir: str | Path, *,
-          seed: int, key: str, record: dict) -> TrainResult:
+          seed: int, key: str, record: dict, logger=None) -> TrainResult:
     """Train the encoder of `model_cfg` on `demos` (a `Demos`); checkpoints and loss curves go to `run_dir`.
 
     `key` (`train_key`) identifies the run for resuming; `record` (the resolved run config, plain
     data) is stored with the weights, so `load_policy` can rebuild the encoder. A finished run of
     the same key in `run_dir` is returned without training again; an unfinished one resumes from
-    `train_state.pt`.
+    `train_state.pt`. `logger` (a `torchrl.record.loggers.Logger`, optional) gets per epoch
+    train/loss, train/val_loss, train/lr, train/grad_norm and train/epoch_time_s (step = epoch;
+    after a resume, the epochs since the last checkpoint are logged again).
     """
     run_dir = Path(run_dir)
     tc = train_cfg
@@ -252,13 +259,13 @@ def train(train_cfg: DictConfig, model_cfg: DictConfig, window_cfg: DictConfig, 
     try:
         train_seed = int(seed) if tc.seed is None else int(tc.seed)  # a replicate's weights and batch order
         return _fit(tc, model_cfg, window_cfg.length, run_dir, seed=train_seed, key=key, record=record,
-                    ids=(fit_ids, val_ids), episodes=(fit, val), label=demos.meta["task"]["name"])
+                    ids=(fit_ids, val_ids), episodes=(fit, val), label=demos.meta["task"]["name"], logger=logger)
     finally:
         torch.set_num_threads(threads)
 
 
 def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_dir: Path, *, seed: int, key: str,
-         record: dict, ids, episodes, label: str) -> TrainResult:
+         record: dict, ids, episodes, label: str, logger=None) -> TrainResult:
     """The training loop of `train` (resume, epochs, checkpoints, loss curve)."""
     from ssm_imitation.report.figures import plot_loss_curve
 
@@ -304,10 +311,15 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
                desc=f"train {type(model).__name__} {label}", dynamic_ncols=True, leave=False)
     for epoch in bar:
         t0 = time.perf_counter()
-        train_loss = _train_epoch(model, optimizer, fit, tc, chunk, gen)
+        lr = float(optimizer.param_groups[0]["lr"])
+        train_loss, grad_norm = _train_epoch(model, optimizer, fit, tc, chunk, gen)
         val_loss = validation_loss(model, val, int(tc.horizon))
         history.append({"epoch": epoch + 1, "train_loss": train_loss, "val_loss": val_loss,
-                        "wall_s": time.perf_counter() - t0})
+                        "wall_s": time.perf_counter() - t0, "lr": lr, "grad_norm": grad_norm})
+        if logger is not None:
+            for name, field in (("loss", "train_loss"), ("val_loss", "val_loss"), ("lr", "lr"),
+                                ("grad_norm", "grad_norm"), ("epoch_time_s", "wall_s")):
+                logger.log_scalar(f"train/{name}", history[-1][field], step=epoch + 1)
         if not (math.isfinite(train_loss) and math.isfinite(val_loss)):
             raise ConfigError(f"training diverged at epoch {epoch + 1} (train loss {train_loss}, val loss {val_loss});"
                               " lower train.lr or set train.grad_clip")
@@ -339,7 +351,7 @@ def _fit_baseline(model, tc: DictConfig, run_dir: Path, *, key: str, record: dic
     (fit_ids, val_ids), (fit, val) = ids, episodes
     horizon = int(tc.horizon)
     t0 = time.perf_counter()
-    model.fit([leader_target(ep)[horizon:] for ep in fit])
+    model.fit([ep[ACTION][horizon:] for ep in fit])
     history = [{"epoch": 1, "train_loss": validation_loss(model, fit, horizon), "val_loss": validation_loss(model, val, horizon),
                 "wall_s": time.perf_counter() - t0}]
     info = {"train_key": key, "best_epoch": 1, "best_val_loss": history[0]["val_loss"], "epochs_trained": 1,
