@@ -213,6 +213,7 @@ def test_values_within_the_margins_pass(tmp_path, cfg):
     td.set((FOLLOWER, POS), pos)
     td.set((LEADER, TORQUE), tau)
     td.set(OBSERVATION, observation_from(td, ("pos", "torque")))
+    td.set(ACTION, action_from(td))
     EpisodeWriter(tmp_path / "set", meta_of(cfg)).write(0, td, info_of(0))
 
 
@@ -232,6 +233,7 @@ def test_an_absurd_value_on_disk_is_refused_when_the_set_is_rebuilt_and_when_it_
     assert not (finished / "meta.json").exists()
     # an edited flat set whose checksums were recomputed to match
     _poke(finished / "episodes" / "000002" / "leader" / "torque.memmap", 8 * 4 + 1, 0.5)
+    _poke(finished / "episodes" / "000002" / "action.memmap", 16 * 4 + 8 + 1, 0.5)  # action = leader pos, torque
     finalize(finished)
     data = finished / "data" / "follower" / "pos.memmap"
     _poke(data, 8 * (length_of(0) + 3) + 3, 3.5)  # episode 1, step 3, joint 4

@@ -61,12 +61,12 @@ def test_app_takes_hydra_flags_anywhere(installed, tmp_path):
         out = installed.run(["ssm-imitation", *args], cwd=tmp_path).stdout
         assert "_target_: ssm_imitation.models.LSTM" in out and "epochs: 3" in out
     missing = installed.run(["ssm-imitation"], cwd=tmp_path, check=False)
-    assert missing.returncode != 0 and "choose a model with +model=NAME; models: lstm, mamba" in missing.stderr
+    assert missing.returncode == 2 and "choose a model with +model=NAME (lstm, mamba," in missing.stderr
 
 
 def test_collect_runs_and_serve_exports(installed, tmp_path):
-    out = installed.run(["ssm-imitation-collect", "task=up_down_twice", "task.max_duration=2.0", "collect.n_demos=2",
-                         "collect.n_train=1", "collect.pictures=false", f"data.root={tmp_path / 'demos'}"],
+    out = installed.run(["ssm-imitation-collect", "task=up_down_twice", "task.max_duration=2.0", "collect.n_demos=3",
+                         "collect.n_train=2", "collect.pictures=false", f"data.root={tmp_path / 'demos'}"],
                         cwd=tmp_path).stdout
     folder = out.strip().splitlines()[-1]
     assert folder.startswith(str(tmp_path / "demos" / "up_down_twice-"))
