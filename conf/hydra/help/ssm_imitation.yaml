@@ -28,12 +28,12 @@ template: |-
   evaluate.video=true                 write (and log) a video of the first closed-loop trial
   logger=csv                          metrics through TorchRL's loggers: csv, tensorboard, wandb, mlflow
   scale=quick                         a smoke run (5 demos, 10 epochs, 2 trials)
-  +experiment=table1                  paper sweeps (with --multirun): table1, table2, a_sweep, state_dim, gmlp
+  +experiment=paper                   the paper's studies (with --multirun): paper, table2, select
   hydra.run.dir=RUN                   resume an interrupted run, or add stages to a finished one
 
   Examples:
     python -m ssm_imitation +model=mamba task=case_loading
     python -m ssm_imitation +model=lstm scale=quick logger=tensorboard
-    python -m ssm_imitation +experiment=table1 hydra/launcher=local_parallel
+    python -m ssm_imitation +experiment=table2 --multirun hydra/launcher=local_parallel
 
   ${hydra.help.footer}
