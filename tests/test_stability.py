@@ -60,3 +60,28 @@ def test_a_recurrent_encoder_has_its_state_in_the_loop():
     enc = Mamba().eval()
     out = loop_gains(make_policy(enc), enc, _inputs(30))
     assert out["points"] == 2 and np.isfinite(out["spectral_radius_median"]) and out["spectral_radius_median"] > 0
+
+
+def test_arnoldi_gives_the_dense_radius():
+    """A large loop state (a Transformer's context) takes ARPACK's Arnoldi iteration: on a small
+    one it gives the radius of the whole Jacobian's eigenvalues."""
+    from ssm_imitation.evaluate.stability import EPS, _radius_at
+    from ssm_imitation.keys import IS_INIT, OBSERVATION
+    from ssm_imitation.models import LSTM
+    from ssm_imitation.models.sequence import state_keys
+    from tensordict import TensorDict
+
+    torch.manual_seed(0)
+    enc = LSTM(hidden=8, num_layers=1).eval()
+    policy = make_policy(enc)
+    td = TensorDict({OBSERVATION: torch.full((1, 16), 0.1), IS_INIT: torch.ones(1, 1, dtype=torch.bool)}, [1])
+    with torch.no_grad():
+        out = policy(td)
+        base = TensorDict({OBSERVATION: torch.full((1, 16), 0.2), IS_INIT: torch.zeros(1, 1, dtype=torch.bool)}, [1])
+        keys = state_keys(policy)
+        for k in keys:
+            base[k] = out["next", k]
+        h_obs = EPS * enc.obs_std.double().numpy()
+        dense = _radius_at(policy, enc, base, keys, h_obs, 1e-3, dense_max=10**6)
+        arnoldi = _radius_at(policy, enc, base, keys, h_obs, 1e-3, dense_max=0)
+    assert dense > 0 and arnoldi == pytest.approx(dense, rel=1e-3)

@@ -1,5 +1,7 @@
 # Mamba motion encoder (paper section III): linear 16 -> d_model, n_blocks Mamba blocks,
-# 3 output linear layers, dropout 0.25 between them; selective SSM with a low-dimensional state.
+# 3 output linear layers; selective SSM with a low-dimensional state. The configuration the
+# selection protocol chose (+experiment=select, README "Closed-loop robustness"): the paper's
+# (model=mamba_paper) without the output dropout, no robustness measure (robust=none).
 _target_: ssm_imitation.models.Mamba
 obs_dim: 16        # model input values (follower pos rad, torque N*m)
 act_dim: 16        # model output values (leader pos rad, torque N*m)
@@ -9,6 +11,6 @@ d_state: 4         # SSM state dimension per inner channel (the paper's "SSM dim
 d_conv: 4          # causal depthwise conv kernel (steps)
 expand: 2          # d_inner = expand * d_model
 gmlp: false        # Mamba's gated branch SiLU(z) * y inside the block
-dropout: 0.25      # between the output linear layers (retention 0.75)
+dropout: 0.0       # between the output linear layers (the paper: 0.25, retention 0.75)
 dt_rank: auto      # rank of the delta projection (auto = ceil(d_model / 16))
 a_init: ${a_init}  # A initialisation and whether it is learned (conf/a_init)

@@ -94,29 +94,70 @@ def closed_loop_radius(policy, encoder, observations: np.ndarray, every: int = 1
     return radii
 
 
-def _radius_at(policy, encoder, base, keys, h_obs, state_eps) -> float:
-    layout, s0 = _flat_state(base, keys)
-    o0 = base[OBSERVATION][0].double().numpy()
-    n_s, n_o = len(s0), len(o0)
-    n = n_s + n_o
-    steps = np.concatenate([np.full(n_s, state_eps) * np.maximum(1.0, np.abs(s0)), h_obs])
-    rows = 2 * n
-    td = base.expand(rows).clone()
-    x = np.repeat(np.concatenate([s0, o0])[None], rows, 0)
-    idx = np.arange(n)
-    x[idx, idx] += steps
-    x[n + idx, idx] -= steps
-    td[OBSERVATION] = torch.as_tensor(x[:, n_s:], dtype=encoder.float_dtype)
+DENSE_MAX = 256  # loop states up to this size get the whole Jacobian and its eigenvalues; larger, Arnoldi (ARPACK)
+ARNOLDI_NCV, ARNOLDI_TOL, ARNOLDI_RESTARTS = 30, 1e-2, 30  # Krylov basis size, relative tolerance, restarts
+POWER_STEPS = 40  # where Arnoldi does not converge: products of the power iteration (growth over the last half)
+
+
+def _set_x(td, x: np.ndarray, layout, n_s: int, dtype) -> None:
+    """Write loop points x [rows, n] (flat state, then observation) into `td` [rows]."""
+    td[OBSERVATION] = torch.as_tensor(x[:, n_s:], dtype=dtype)
     at = 0
     for k, shape in layout:
         size = int(np.prod(shape))
-        td[k] = torch.as_tensor(x[:, at:at + size].reshape(rows, *shape), dtype=td[k].dtype)
+        td[k] = torch.as_tensor(x[:, at:at + size].reshape(len(x), *shape), dtype=td[k].dtype)
         at += size
-    out = policy(td)
-    nxt = np.concatenate([out[NEXT, k].double().reshape(rows, -1).numpy() for k, _ in layout] +
-                         [PLANT * out[ACTION].double().numpy()], axis=1)
-    jac = ((nxt[:n] - nxt[n:]) / (2 * steps)).T  # [n, n]: d F_i / d x_j
-    return float(torch.linalg.eigvals(torch.from_numpy(jac)).abs().max())
+
+
+def _radius_at(policy, encoder, base, keys, h_obs, state_eps, dense_max: int = DENSE_MAX) -> float:
+    """Spectral radius of d F / d x at the point `base`, by central differences of step size `steps`
+    per coordinate. Up to `dense_max` coordinates the whole Jacobian and its eigenvalues; above
+    (a Transformer's context buffer: thousands), the largest-magnitude eigenvalue by ARPACK's
+    Arnoldi iteration on Jacobian-vector products in coordinates scaled by the steps (the same
+    eigenvalues), one difference pair per product; where it does not converge, the growth rate
+    of power iteration."""
+    layout, s0 = _flat_state(base, keys)
+    o0 = base[OBSERVATION][0].double().numpy()
+    n_s = len(s0)
+    x0 = np.concatenate([s0, o0])
+    n = len(x0)
+    steps = np.concatenate([np.full(n_s, state_eps) * np.maximum(1.0, np.abs(s0)), h_obs])
+
+    def step(dx: np.ndarray) -> np.ndarray:
+        """(F(x0 + dx_j) for each row j of dx [rows, n]) as [rows, n]."""
+        td = base.expand(len(dx)).clone()
+        _set_x(td, x0 + dx, layout, n_s, encoder.float_dtype)
+        out = policy(td)
+        return np.concatenate([out[NEXT, k].double().reshape(len(dx), -1).numpy() for k, _ in layout] +
+                              [PLANT * out[ACTION].double().numpy()], axis=1)
+
+    if n <= dense_max:
+        d = np.diag(steps)
+        nxt = step(np.concatenate([d, -d]))
+        jac = ((nxt[:n] - nxt[n:]) / (2 * steps)).T  # [n, n]: d F_i / d x_j
+        return float(torch.linalg.eigvals(torch.from_numpy(jac)).abs().max())
+    from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigs
+
+    def jvp(v: np.ndarray) -> np.ndarray:  # D^-1 J D v, D = diag(steps)
+        v = np.real(np.asarray(v, dtype=np.complex128).ravel())
+        a, b = step(np.stack([steps * v, -steps * v]))
+        return (a - b) / (2 * steps)
+
+    v0 = np.random.default_rng(0).standard_normal(n)
+    try:
+        top = eigs(LinearOperator((n, n), matvec=jvp, dtype=np.float64), k=1, which="LM", v0=v0, ncv=ARNOLDI_NCV,
+                   tol=ARNOLDI_TOL, maxiter=ARNOLDI_RESTARTS, return_eigenvectors=False)
+        return float(np.abs(top).max())
+    except ArpackNoConvergence:  # float32 differences, a shift buffer's defective part: the growth rate
+        logs, v = [], v0 / np.linalg.norm(v0)
+        for _ in range(POWER_STEPS):
+            w = jvp(v)
+            norm = float(np.linalg.norm(w))
+            if norm == 0.0:
+                return 0.0
+            logs.append(np.log(norm))
+            v = w / norm
+        return float(np.exp(np.mean(logs[POWER_STEPS // 2:])))
 
 
 def loop_gains(policy, encoder, episodes: list[np.ndarray], eps: float = EPS, every: int = 10) -> dict:

@@ -89,7 +89,7 @@ def write_selection_report(sweep_dir: str | Path) -> Path:
         for r in effects:
             table[r.block.removesuffix("_effect"), r.override("robust") or "none"][r.task] = r
         for enc in ENCODERS:
-            for measure in ("none", "noise", "bound", "dropout", "dart", "all"):
+            for measure in ("none", "noise", "bound", "dropout", "dart", "feedback", "all"):
                 by_task = table.get((enc, measure))
                 if not by_task:
                     continue
@@ -105,5 +105,6 @@ PAPER_WIDTH = {"mamba": "16", "lstm": "50", "transformer_full": "32", "transform
 
 
 def _is_paper_width(r: StudyRun) -> bool:
+    """A grid run at the paper's width (not overridden, or overridden to it) and dropout 0.25."""
     enc = r.block
-    return r.override(WIDTH[enc]) == PAPER_WIDTH[enc] and r.override("model.dropout") == "0.25"
+    return r.override(WIDTH[enc]) in (None, PAPER_WIDTH[enc]) and r.override("model.dropout") == "0.25"
