@@ -2,7 +2,7 @@
 # The paper, reproduced (README, "The paper, reproduced"): every analysis over the training seeds
 # sweep_scale.seeds (0, 1, 2; scale=quick: 0), then `python -m ssm_imitation.report multirun/paper`
 # writes multirun/paper/report/paper.md beside the paper's numbers. The blocks:
-# - Table II (table2_*: the paper's rows, the selected ones, the blind baselines; +experiment=table2
+# - Table II (table2_*: the blind baselines, the selected rows, the paper's rows; +experiment=table2
 #   runs these alone, into the same sweep folder);
 # - Table I: its four rows on the up-down tasks (its cup-placing and case-loading cells are the
 #   Table II runs of the same rows: the low-pass filter acts at execution only);
@@ -27,9 +27,9 @@ study:
   only: null
   jobs: ${ssm.study_jobs:${study.blocks},${study.only}}
   blocks:
-    table2_paper:
+    table2_baselines:
       sweep:
-        +experiment/table2_row: [mamba_w20, mamba_w20_4x, transformer_full_lpf, transformer_w20_lpf, lstm_w20]
+        +experiment/table2_row: [replay_demo, replay_mean]
         task: [cup_placing, case_loading]
         train.seed: ${sweep_scale.seeds}
     table2_selected:
@@ -37,9 +37,9 @@ study:
         +experiment/table2_row: [mamba_selected, lstm_selected, transformer_full_selected, transformer_w20_selected]
         task: [cup_placing, case_loading]
         train.seed: ${sweep_scale.seeds}
-    table2_baselines:
+    table2_paper:
       sweep:
-        +experiment/table2_row: [replay_demo, replay_mean]
+        +experiment/table2_row: [mamba_w20, mamba_w20_4x, transformer_full_lpf, transformer_w20_lpf, lstm_w20]
         task: [cup_placing, case_loading]
         train.seed: ${sweep_scale.seeds}
     table1:

@@ -4,3 +4,6 @@
 defaults:
   - /model: lstm
   - override /window: w20
+  - override /robust: all
+model:
+  dropout: 0.25
