@@ -312,3 +312,25 @@ def test_replay_plays_its_trajectory_by_the_clock_whatever_it_sees():
     assert not any(p.requires_grad for p in mean.parameters())  # the trainer fits it, no gradient steps
     with pytest.raises(ValueError, match="mode"):
         Replay(mode="median")
+
+
+@pytest.mark.parametrize("batch", [[], [2]])
+def test_fused_mamba_step_keeps_normalisation_and_execution_bounds(batch):
+    """The TensorDict call without autograd (one numba kernel) equals the torch step, bounds included."""
+    model = make("mamba_gmlp", torch.float32)
+    model.bound_actions(torch.full((16,), -0.5), torch.full((16,), 0.4))
+    model.clip_inputs(1.5)
+    g = torch.Generator().manual_seed(5)
+    td = TensorDict({OBSERVATION: torch.randn(*batch, 16, generator=g) * 4, IS_INIT: torch.zeros(*batch, 1, dtype=torch.bool)},
+                    batch)
+    outs = []
+    for grad in (True, False, False):  # torch step; the kernel (writes "next"); the kernel again (finds "next")
+        with torch.set_grad_enabled(grad):
+            out = model(td.clone() if grad else td)
+        outs.append({k: out[k].detach().clone() for k in (ACTION, (NEXT, MAMBA_SSM), (NEXT, MAMBA_CONV))})
+        if not grad:
+            td = td.update({MAMBA_SSM: out[NEXT, MAMBA_SSM], MAMBA_CONV: out[NEXT, MAMBA_CONV]})
+    assert ((outs[0][ACTION] == 0.4) | (outs[0][ACTION] == -0.5)).any()  # the bounds bind
+    for k in outs[0]:
+        assert (outs[0][k] - outs[1][k]).abs().max() < 1e-6
+    assert not torch.equal(outs[1][ACTION], outs[2][ACTION])  # the second call read the state the first wrote

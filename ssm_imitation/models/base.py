@@ -140,7 +140,7 @@ class Encoder(TensorDictModuleBase):
             value = td.get(k, None)
             dtype = dtype or self.float_dtype
             if value is None:
-                state[k] = torch.zeros(batch, *shape, dtype=dtype)
+                state[k] = torch.zeros(batch, *shape, dtype=dtype, device=self.obs_mean.device)
                 continue
             if tuple(value.shape[td.ndim:]) != tuple(shape):
                 raise ValueError(f"state {k!r} has shape {list(value.shape)}, expected batch {list(td.shape)} + {list(shape)}")

@@ -13,9 +13,10 @@ inputs [d_inner, d_conv - 1] (`recurrent_state_conv`). In sequence mode, ("next"
 `recurrent_state_ssm`) is the per-step trace of h, [B, T, n_blocks, d_inner, d_state]: the
 state the paper plots.
 
-Step mode in eval without autograd (a control loop) runs a compiled numba kernel on numpy views
-of the weights (shared memory, so always in sync); with autograd or in training it runs the
-torch sequence path with T = 1. Both give the same numbers.
+The TensorDict call in step mode, eval, without autograd (a control loop, a TorchRL rollout) is
+one compiled numba kernel from the physical observation to the bounded physical action and the
+next state, on numpy views of the weights (shared memory, so always in sync); with autograd or
+in training step mode runs the torch sequence path with T = 1. Both give the same numbers.
 """
 
 from __future__ import annotations
@@ -27,12 +28,16 @@ import numba
 import numpy as np
 import torch
 import torch.nn.functional as F
+from tensordict import TensorDict
 from torch import nn
 
-from ssm_imitation.keys import MAMBA_CONV, MAMBA_SSM
+from torchrl.modules import recurrent_mode
+
+from ssm_imitation.keys import ACTION, IS_INIT, MAMBA_CONV, MAMBA_SSM, NEXT, OBSERVATION
 from ssm_imitation.models.base import Encoder
 from ssm_imitation.models.selective_scan import _phi, selective_scan, selective_scan_torch
 
+SCANS = ("auto", "numba", "torch")  # the `scan` choices, see Mamba._scan_fn
 A_GEOMETRIC_RATIO = 0.4  # default ratio between successive fixed A entries over the state axes
 
 
@@ -108,7 +113,7 @@ class MambaBlock(nn.Module):
         ext = torch.cat([conv0.transpose(1, 2), x], dim=1)  # [B, K-1+T, C]
         taps = [ext[:, j:j + nt] for j in range(k)]  # tap j holds the input of step t-K+1+j
         if nt > 1 and bool(reset[:, 1:].any()):  # an episode starts inside a row: hide the inputs before it
-            t_idx = torch.arange(nt)
+            t_idx = torch.arange(nt, device=x.device)
             seg_start = torch.where(reset, t_idx, -k).cummax(dim=1).values  # last reset at or before t
             taps = [tap * (t_idx - (k - 1) + j >= seg_start).to(x.dtype)[..., None] for j, tap in enumerate(taps)]
             state = torch.stack(taps[1:], dim=-1)
@@ -137,16 +142,20 @@ class MambaBlock(nn.Module):
 
 
 class Mamba(Encoder):
-    """Mamba motion encoder; kwargs are conf/model/mamba.yaml (dims, `gmlp`, `dropout`, `a_init`)."""
+    """Mamba motion encoder; kwargs are conf/model/mamba.yaml (dims, `gmlp`, `dropout`, `a_init`, `scan`:
+    the selective scan of sequence mode, see `_scan_fn`)."""
 
     carries_state = True
 
     def __init__(self, obs_dim: int = 16, act_dim: int = 16, d_model: int = 16, n_blocks: int = 1, d_state: int = 4,
                  d_conv: int = 4, expand: int = 2, gmlp: bool = False, dropout: float = 0.25,
-                 a_init: Mapping | None = None, dt_rank: int | str = "auto"):
+                 a_init: Mapping | None = None, dt_rank: int | str = "auto", scan: str = "auto"):
+        if scan not in SCANS:
+            raise ValueError(f"scan must be one of {', '.join(SCANS)}, got {scan!r}")
         if min(d_model, n_blocks, d_state, d_conv, expand) < 1:
             raise ValueError("d_model, n_blocks, d_state, d_conv and expand must be >= 1")
         self.n_blocks, self.d_state, self.d_conv = int(n_blocks), int(d_state), int(d_conv)
+        self.scan = scan
         self.d_inner = int(expand * d_model)
         super().__init__(obs_dim, act_dim)
         rank = math.ceil(d_model / 16) if dt_rank == "auto" else int(dt_rank)
@@ -155,13 +164,25 @@ class Mamba(Encoder):
                                     for _ in range(self.n_blocks))
         self.head = nn.Sequential(nn.Linear(d_model, d_model), nn.Dropout(dropout), nn.Linear(d_model, d_model),
                                   nn.Dropout(dropout), nn.Linear(d_model, self.act_dim))
+        self._ssm_shape = torch.Size((self.n_blocks, self.d_inner, self.d_state))
+        self._conv_shape = torch.Size((self.n_blocks, self.d_inner, self.d_conv - 1))
         self._np_cache = None
 
     def state_spec(self):
         return {MAMBA_SSM: ((self.n_blocks, self.d_inner, self.d_state), None),
                 MAMBA_CONV: ((self.n_blocks, self.d_inner, self.d_conv - 1), None)}
 
-    def _sequence(self, x, reset, state, scan=selective_scan):
+    def _scan_fn(self, device: torch.device):
+        """The selective scan for tensors on `device`: `scan` = numba (CPU only), torch (chunked,
+        any device) or auto (numba on the CPU, torch elsewhere)."""
+        if self.scan == "torch" or (self.scan == "auto" and device.type != "cpu"):
+            return selective_scan_torch
+        if device.type != "cpu":
+            raise RuntimeError(f"model.scan=numba runs on the CPU only, the model is on {device}; use scan=auto or torch")
+        return selective_scan
+
+    def _sequence(self, x, reset, state, scan=None):
+        scan = scan or self._scan_fn(x.device)
         u = self.inp(x)
         hs, convs = [], []
         for i, block in enumerate(self.blocks):
@@ -175,27 +196,69 @@ class Mamba(Encoder):
         y, nxt = self._sequence(x[:, None], reset[:, None], state, scan=selective_scan_torch)
         return y[:, 0], {k: v[:, 0] for k, v in nxt.items()}
 
-    def _step(self, x, reset, state):
-        if self.training or torch.is_grad_enabled():
-            return super()._step(x, reset, state)
-        y, h, c = self.step(x, state[MAMBA_SSM], state[MAMBA_CONV], reset)
-        return y, {MAMBA_SSM: h, MAMBA_CONV: c}
+    # -- fused step for control loops ---------------------------------------------------
+    def forward(self, td):
+        """The TensorDict call. Step mode in eval without autograd (a control loop, a TorchRL
+        rollout) runs one compiled kernel from the physical observation to the bounded physical
+        action and the next state (`_fused_step`); otherwise `Encoder.forward` (torch)."""
+        if self.training or torch.is_grad_enabled() or recurrent_mode():
+            return super().forward(td)
+        args = self._kernel_args()
+        plain = type(td) is TensorDict and td.device is None  # TensorDict's private fast get/set apply
+        get = td._get_str if plain else td.get
+        obs, is_init = get(OBSERVATION, None), get(IS_INIT, None)
+        ssm, conv = get(MAMBA_SSM, None), get(MAMBA_CONV, None)
+        nd = td.batch_dims
+        if (args is None or obs is None or is_init is None or obs.shape[-1] != self.obs_dim or obs.device != _CPU
+                or (ssm is not None and ssm.shape[nd:] != self._ssm_shape)
+                or (conv is not None and conv.shape[nd:] != self._conv_shape)):
+            return super().forward(td)  # another device, or a malformed input: its errors
+        shape, nb = td.batch_size, td.numel()
+        dtype, np_dtype = args[0], args[1]
+        x = obs.reshape(nb, self.obs_dim)
+        x = (x if x.dtype == dtype else x.to(dtype)).contiguous().numpy()
+        reset = is_init.reshape(nb)
+        reset = (reset if reset.dtype == torch.bool else reset.to(torch.bool)).contiguous().numpy()
+        h_in = np.zeros((nb, *self._ssm_shape), np_dtype) if ssm is None else _state_array(ssm, nb, dtype)
+        c_in = np.zeros((nb, *self._conv_shape), np_dtype) if conv is None else _state_array(conv, nb, dtype)
+        act = np.empty((nb, self.act_dim), np_dtype)
+        h_out, c_out = np.empty_like(h_in), np.empty_like(c_in)
+        _fused_step(x, reset, h_in, c_in, *args[2:], act, h_out, c_out)
+        act = torch.from_numpy(act.reshape(*shape, self.act_dim))
+        h_out = torch.from_numpy(h_out.reshape(*shape, *self._ssm_shape))
+        c_out = torch.from_numpy(c_out.reshape(*shape, *self._conv_shape))
+        nxt = get(NEXT, None) if plain else None
+        if plain and type(nxt) is TensorDict and nxt.device is None and nxt.batch_size == shape:
+            td._set_str(ACTION, act, inplace=False, validated=True)
+            nxt._set_str(MAMBA_SSM, h_out, inplace=False, validated=True)
+            nxt._set_str(MAMBA_CONV, c_out, inplace=False, validated=True)
+        else:
+            td.set(ACTION, act)
+            td.set((NEXT, MAMBA_SSM), h_out)
+            td.set((NEXT, MAMBA_CONV), c_out)
+        return td
 
-    # -- lean step for control loops ----------------------------------------------------
-    def _numpy_weights(self) -> list:
-        """Numpy views (shared memory) of the weights, so step() always sees the current values.
+    def _kernel_args(self) -> tuple | None:
+        """(torch dtype, numpy dtype, then `_fused_step`'s weight arguments: numpy views sharing the
+        tensors' memory, so the kernel always sees the current values), or None off the CPU.
 
         Rebuilt after `.to()`/`.double()` (`_apply`) and `load_state_dict`, which may replace tensors.
         """
         if self._np_cache is None:
-            tensors = [self.inp.weight, self.inp.bias]
-            for blk in self.blocks:
-                tensors += [blk.in_proj.weight, blk.conv1d.weight[:, 0, :], blk.conv1d.bias, blk.x_proj.weight,
-                            blk.dt_proj.weight, blk.dt_proj.bias, blk.A_log if hasattr(blk, "A_log") else blk.A_fixed,
-                            blk.D, blk.out_proj.weight]
-            linears = [m for m in self.head if isinstance(m, nn.Linear)]
-            tensors += [m.weight for m in linears] + [m.bias for m in linears]
-            self._np_cache = [t.detach().numpy() for t in tensors]
+            if self.obs_mean.device.type != "cpu":
+                return None
+            v = lambda t: t.detach().contiguous().numpy()  # noqa: E731
+            blocks = self.blocks
+            learned = hasattr(blocks[0], "A_log")
+            per_block = [tuple(v(f(b)) for b in blocks) for f in (
+                lambda b: b.in_proj.weight, lambda b: b.conv1d.weight[:, 0, :], lambda b: b.conv1d.bias,
+                lambda b: b.x_proj.weight, lambda b: b.dt_proj.weight, lambda b: b.dt_proj.bias,
+                lambda b: b.A_log if learned else b.A_fixed, lambda b: b.D, lambda b: b.out_proj.weight)]
+            norm = tuple(v(t) for t in (self.obs_mean, self.obs_std, self.obs_clip.reshape(1), self.act_mean,
+                                        self.act_std, self.act_lo, self.act_hi))
+            head = tuple(v(t) for m in self.head if isinstance(m, nn.Linear) for t in (m.weight, m.bias))
+            self._np_cache = (self.float_dtype, norm[0].dtype, norm, v(self.inp.weight), v(self.inp.bias),
+                              *per_block, learned, bool(blocks[0].gmlp), head)
         return self._np_cache
 
     def _apply(self, fn, *args, **kwargs):
@@ -206,92 +269,109 @@ class Mamba(Encoder):
         self._np_cache = None
         return super()._load_from_state_dict(*args, **kwargs)
 
-    def step(self, x: torch.Tensor, ssm: torch.Tensor, conv: torch.Tensor, reset: torch.Tensor | None = None):
-        """One control step on normalised inputs, no autograd, eval semantics (no dropout).
 
-        x [B, obs] normalised observation, ssm [B, n_blocks, d_inner, d_state], conv
-        [B, n_blocks, d_inner, d_conv - 1], reset [B] bool (None = no reset). Returns the
-        normalised action [B, act] and the next ssm and conv states (new tensors).
-        """
-        w = self._numpy_weights()  # numpy only from here: no autograd graph is built
-        xn = x.detach().numpy()
-        h_in, c_in = ssm.detach().numpy(), conv.detach().numpy()
-        h_out, c_out = np.empty_like(h_in), np.empty_like(c_in)
-        rs = np.zeros(xn.shape[0], dtype=np.bool_) if reset is None else reset.detach().numpy()
-        u = _linear(xn, w[0], w[1])
-        for i, blk in enumerate(self.blocks):
-            in_w, conv_w, conv_b, x_w, dt_w, dt_b, a, d_skip, out_w = w[2 + 9 * i: 11 + 9 * i]
-            a = -np.exp(a) if hasattr(blk, "A_log") else a
-            _block_step(u, in_w, conv_w, conv_b, x_w, dt_w, dt_b, a, d_skip, out_w, h_in[:, i], c_in[:, i],
-                        rs, blk.gmlp, h_out[:, i], c_out[:, i])
-        ws, bs = w[-6:-3], w[-3:]
-        y = _linear(_linear(_linear(u, ws[0], bs[0]), ws[1], bs[1]), ws[2], bs[2])
-        return torch.from_numpy(y), torch.from_numpy(h_out), torch.from_numpy(c_out)
+_CPU = torch.device("cpu")
+
+
+def _state_array(value: torch.Tensor, nb: int, dtype: torch.dtype) -> np.ndarray:
+    """A state tensor [*batch, ...] as a C-contiguous numpy array [nb, ...] of `dtype`."""
+    value = value.reshape(nb, *value.shape[value.ndim - 3:])
+    return (value if value.dtype == dtype else value.to(dtype)).contiguous().numpy()
 
 
 @numba.njit(cache=True)
-def _linear(x, w, b):
-    """x [B, n_in] @ w.T [n_in, n_out] + b (one compiled call: tiny matrices, no numpy overhead)."""
-    out = np.empty((x.shape[0], w.shape[0]), dtype=x.dtype)
-    for i in range(x.shape[0]):
-        for o in range(w.shape[0]):
-            acc = b[o]
-            for j in range(w.shape[1]):
-                acc += w[o, j] * x[i, j]
-            out[i, o] = acc
-    return out
+def _fused_step(obs, reset, h_in, c_in, norm, inp_w, inp_b, in_w, conv_w, conv_b, x_w, dt_w, dt_b, a_raw, d_skip,
+                out_w, a_learned, gmlp, head, act, h_out, c_out):
+    """One eval step of `Mamba` for every batch row, the physical observation to the physical action.
 
-
-@numba.njit(cache=True)
-def _block_step(u, in_w, conv_w, conv_b, x_w, dt_w, dt_b, a, d_skip, out_w, h_in, c_in, reset, gmlp, h_out, c_out):
-    """One step of a MambaBlock for every batch row; u [B, d_model] is updated in place (residual)."""
-    nb, d_model = u.shape
-    nd, ns = a.shape
-    k = conv_w.shape[1]
-    rank = dt_w.shape[1]
-    xz = np.empty(in_w.shape[0])
+    obs [B, obs] physical; reset [B] bool; h_in / h_out [B, n_blocks, d_inner, d_state]; c_in / c_out
+    [B, n_blocks, d_inner, d_conv - 1]; act [B, act] is filled (physical units, rad and N*m). `norm`:
+    obs_mean, obs_std, obs_clip [1], act_mean, act_std, act_lo, act_hi. The per-block arguments are
+    tuples over the blocks (A as A_log when `a_learned`); `head`: 3 x (weight, bias). The normalisation
+    and the bounds are `Encoder`'s ops in the model's dtype; the layers accumulate in float64.
+    """
+    obs_mean, obs_std, obs_clip, act_mean, act_std, act_lo, act_hi = norm
+    clip = obs_clip[0]
+    nb = obs.shape[0]
+    d_model = inp_w.shape[0]
+    nd, ns = d_skip[0].shape[0], h_in.shape[3]
+    k = conv_w[0].shape[1]
+    rank = dt_w[0].shape[1]
+    xn = np.empty(obs.shape[1], dtype=obs.dtype)
+    u = np.empty(d_model)
+    xz = np.empty(in_w[0].shape[0])
     xs = np.empty(nd)
-    dbc = np.empty(x_w.shape[0])
+    dbc = np.empty(x_w[0].shape[0])
     y = np.empty(nd)
+    v1 = np.empty(d_model)
+    v2 = np.empty(d_model)
+    w1, b1, w2, b2, w3, b3 = head
     for b in range(nb):
         keep = 0.0 if reset[b] else 1.0
-        for e in range(in_w.shape[0]):
+        for j in range(xn.shape[0]):  # Encoder.normalize_observation (eval): ops in the model's dtype
+            xv = (obs[b, j] - obs_mean[j]) / obs_std[j]
+            xn[j] = max(min(xv, clip), -clip)
+        _dense(inp_w, inp_b, xn, u)
+        for i in range(len(in_w)):
+            iw, cw, cb, xw, dw, db, ar, dsk, ow = (in_w[i], conv_w[i], conv_b[i], x_w[i], dt_w[i], dt_b[i], a_raw[i],
+                                                   d_skip[i], out_w[i])
+            for e in range(iw.shape[0]):
+                acc = 0.0
+                for j in range(d_model):
+                    acc += iw[e, j] * u[j]
+                xz[e] = acc
+            for d in range(nd):  # causal conv over (state, new input), then SiLU
+                acc = cb[d] + cw[d, k - 1] * xz[d]
+                for j in range(k - 1):
+                    acc += cw[d, j] * c_in[b, i, d, j] * keep
+                for j in range(k - 2):
+                    c_out[b, i, d, j] = c_in[b, i, d, j + 1] * keep
+                if k > 1:
+                    c_out[b, i, d, k - 2] = xz[d]
+                xs[d] = acc / (1.0 + math.exp(-acc))
+            for e in range(xw.shape[0]):
+                acc = 0.0
+                for d in range(nd):
+                    acc += xw[e, d] * xs[d]
+                dbc[e] = acc
+            for d in range(nd):
+                acc = db[d]
+                for r in range(rank):
+                    acc += dw[d, r] * dbc[r]
+                dt = acc if acc > 20.0 else math.log1p(math.exp(acc))  # softplus as torch (threshold 20)
+                yd = dsk[d] * xs[d]
+                for n in range(ns):
+                    an = -math.exp(ar[d, n]) if a_learned else np.float64(ar[d, n])
+                    z = dt * an
+                    em1 = math.expm1(z)
+                    hn = (em1 + 1.0) * h_in[b, i, d, n] * keep + dt * _phi(z, em1) * dbc[rank + n] * xs[d]
+                    h_out[b, i, d, n] = hn
+                    yd += dbc[rank + ns + n] * hn
+                if gmlp:
+                    zg = xz[nd + d]
+                    yd *= zg / (1.0 + math.exp(-zg))
+                y[d] = yd
+            for j in range(d_model):
+                acc = 0.0
+                for d in range(nd):
+                    acc += ow[j, d] * y[d]
+                u[j] += acc
+        _dense(w1, b1, u, v1)
+        _dense(w2, b2, v1, v2)
+        for o in range(act.shape[1]):  # the head's last layer in the model's dtype, then denormalize_action
             acc = 0.0
             for j in range(d_model):
-                acc += in_w[e, j] * u[b, j]
-            xz[e] = acc
-        for d in range(nd):  # causal conv over (state, new input), then SiLU
-            acc = conv_b[d] + conv_w[d, k - 1] * xz[d]
-            for j in range(k - 1):
-                acc += conv_w[d, j] * c_in[b, d, j] * keep
-            for j in range(k - 2):
-                c_out[b, d, j] = c_in[b, d, j + 1] * keep
-            if k > 1:
-                c_out[b, d, k - 2] = xz[d]
-            xs[d] = acc / (1.0 + math.exp(-acc))
-        for e in range(x_w.shape[0]):
-            acc = 0.0
-            for d in range(nd):
-                acc += x_w[e, d] * xs[d]
-            dbc[e] = acc
-        for d in range(nd):
-            acc = dt_b[d]
-            for r in range(rank):
-                acc += dt_w[d, r] * dbc[r]
-            dt = acc if acc > 20.0 else math.log1p(math.exp(acc))  # softplus as torch (threshold 20)
-            yd = d_skip[d] * xs[d]
-            for n in range(ns):
-                z = dt * np.float64(a[d, n])
-                em1 = math.expm1(z)
-                hn = (em1 + 1.0) * h_in[b, d, n] * keep + dt * _phi(z, em1) * dbc[rank + n] * xs[d]
-                h_out[b, d, n] = hn
-                yd += dbc[rank + ns + n] * hn
-            if gmlp:
-                zg = xz[nd + d]
-                yd *= zg / (1.0 + math.exp(-zg))
-            y[d] = yd
-        for j in range(d_model):
-            acc = 0.0
-            for d in range(nd):
-                acc += out_w[j, d] * y[d]
-            u[b, j] += acc
+                acc += w3[o, j] * v2[j]
+            act[b, o] = acc + b3[o]
+            a = act[b, o] * act_std[o] + act_mean[o]
+            act[b, o] = max(min(a, act_hi[o]), act_lo[o])
+
+
+@numba.njit(inline="always", cache=True)
+def _dense(w, bias, x, out):
+    """out = w @ x + bias, accumulated in float64."""
+    for o in range(w.shape[0]):
+        acc = 0.0
+        for j in range(w.shape[1]):
+            acc += w[o, j] * x[j]
+        out[o] = acc + bias[o]

@@ -63,7 +63,7 @@ class Replay(Encoder):
 
     def _sequence(self, x, reset, state):
         nb, nt = reset.shape
-        t = torch.arange(nt).expand(nb, nt)
+        t = torch.arange(nt, device=x.device).expand(nb, nt)
         start = torch.where(reset, t, torch.full_like(t, -1)).cummax(dim=1).values  # last reset at or before t
         idx = torch.where(start >= 0, t - start, state[REPLAY_STEP][:, :1] + t)
         return self._at(idx), {REPLAY_STEP: (idx + 1)[..., None]}

@@ -186,21 +186,52 @@ def selective_scan(x, delta, A, B, C, h0=None, reset=None):
         h0 = x.new_zeros(nb, nd, A.shape[1])
     if reset is None:
         reset = torch.zeros(nb, nt, dtype=torch.bool)
+    if x.device.type != "cpu":
+        raise RuntimeError(f"selective_scan (numba) runs on the CPU only, got tensors on {x.device}; use selective_scan_torch")
     if bool((A == 0).any()):
         raise ValueError("selective_scan needs A != 0 (Bbar = expm1(delta A) / A * B)")
     y, hs = _SelectiveScan.apply(x, delta, A.T, B, C, h0.transpose(1, 2), reset.to(torch.bool))
     return y, hs.transpose(2, 3)
 
 
-def selective_scan_torch(x, delta, A, B, C, h0, reset):
-    """`selective_scan` in plain torch ops, a loop over T (no numba, no custom autograd): the form
-    that `torch.export` traces (step mode, T = 1). Same arguments (h0 and reset required), same
-    numbers up to rounding (Bbar x = expm1(delta A) / A * B * x)."""
-    keep = (~reset).to(x.dtype)[..., None, None]  # [B, T, 1, 1]
-    h, ys, hs = h0, [], []
-    for t in range(x.shape[1]):
-        z = delta[:, t, :, None] * A  # [B, D, N]
-        h = torch.exp(z) * h * keep[:, t] + torch.expm1(z) / A * B[:, t, None, :] * x[:, t, :, None]
-        ys.append((h * C[:, t, None, :]).sum(-1))
-        hs.append(h)
-    return torch.stack(ys, 1), torch.stack(hs, 1)
+SCAN_CHUNK = 16  # steps per chunk of the torch scan: a [chunk, chunk] decay matrix per channel, T / chunk serial steps
+
+
+def selective_scan_torch(x, delta, A, B, C, h0=None, reset=None, chunk: int = SCAN_CHUNK):
+    """`selective_scan` in plain torch ops (any device, autograd, `torch.export`): a chunked
+    parallel scan. Same arguments and returns; the same numbers up to rounding.
+
+    Within a chunk of `chunk` steps h_t = sum_s exp(Z_t - Z_s) Bbar_s x_s over the steps s <= t of
+    t's episode (Z = cumsum of delta A; no reset in (s, t]), plus exp(Z_t) times the state carried
+    in from the chunk before where no reset came since the chunk's start: exponents <= 0, so
+    nothing overflows however negative A is. The chunks run one after another (T / chunk steps).
+    """
+    nb, nt, nd = x.shape
+    ns = A.shape[1]
+    if h0 is None:
+        h0 = x.new_zeros(nb, nd, ns)
+    if reset is None:
+        reset = torch.zeros(nb, nt, dtype=torch.bool, device=x.device)
+    size = max(1, min(int(chunk), nt))
+    pad = (-nt) % size  # padded steps: delta = 0 and x = 0 (h unchanged), after the last real one
+    if pad:
+        x, delta, B = (torch.nn.functional.pad(v, (0, 0, 0, pad)) for v in (x, delta, B))
+        reset = torch.nn.functional.pad(reset, (0, pad))
+    nc = (nt + pad) // size
+    z = delta[..., None] * A  # [B, T', D, N], <= 0
+    bx = torch.expm1(z) / A * B[:, :, None, :] * x[..., None]  # Bbar x (exact ZOH)
+    z, bx = z.reshape(nb, nc, size, nd, ns), bx.reshape(nb, nc, size, nd, ns)
+    cum = z.cumsum(2)  # Z_t within the chunk
+    seg = reset.reshape(nb, nc, size).long().cumsum(2)  # resets in the chunk up to t
+    causal = torch.ones(size, size, dtype=torch.bool, device=x.device).tril()
+    same = causal & (seg[..., :, None] == seg[..., None, :])  # [B, nc, t, s]: s reaches t
+    decay = (cum[:, :, :, None] - cum[:, :, None, :]).masked_fill(~same[..., None, None], -torch.inf).exp()
+    local = torch.einsum("bctsdn,bcsdn->bctdn", decay, bx)  # the chunk's own inputs
+    carry = cum.exp() * (seg == 0).to(x.dtype)[..., None, None]  # weight of the state entering the chunk
+    h, parts = h0, []
+    for c in range(nc):
+        hc = local[:, c] + carry[:, c] * h[:, None]
+        parts.append(hc)
+        h = hc[:, -1]
+    hs = torch.cat(parts, 1)[:, :nt]
+    return (hs * C[:, :, None, :]).sum(-1), hs

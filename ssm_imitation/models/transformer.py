@@ -76,14 +76,14 @@ class Transformer(Encoder):
         `n_out` rows [N, n_out, act]: the rows before them only serve as keys and values.
         """
         n, length, _ = rows.shape
-        idx = torch.arange(length)
+        idx = torch.arange(length, device=rows.device)
         valid = idx >= row_start
         pos = (idx - row_start).clamp(0, self.capacity - 1)
         h = self.inp(rows) + self.positions[pos].to(rows.dtype)
         allowed = (idx[None, :, None] >= idx[None, None, :]) & valid[:, None, :] & (row_start[:, :, None] == row_start[:, None, :])
-        allowed = allowed | torch.eye(length, dtype=torch.bool)  # invalid rows see themselves: no NaN
+        allowed = allowed | torch.eye(length, dtype=torch.bool, device=rows.device)  # invalid rows see themselves: no NaN
         # additive mask as nn.TransformerEncoder makes it from a bool one: -inf = may not attend
-        mask = torch.zeros(allowed.shape, dtype=h.dtype).masked_fill_(~allowed, float("-inf"))
+        mask = torch.zeros(allowed.shape, dtype=h.dtype, device=rows.device).masked_fill_(~allowed, float("-inf"))
         mask = mask.repeat_interleave(self.n_heads, dim=0)
         *early, last = self.layers.layers
         for layer in early:
@@ -95,7 +95,7 @@ class Transformer(Encoder):
         cap = self.capacity
         fill = state[TRANSFORMER_FILL][:, 0].clamp(0, cap)
         ext = torch.cat([state[TRANSFORMER_CONTEXT].to(x.dtype), x], dim=1)  # [B, cap + T, obs]
-        e_t = cap + torch.arange(nt)
+        e_t = cap + torch.arange(nt, device=x.device)
         seg = torch.where(reset, e_t, -1).cummax(dim=1).values  # last reset (ext index) at or before t
         first = torch.maximum(seg, (cap - fill)[:, None])  # first row of t's episode still in reach
         start = torch.maximum(first, e_t - cap + 1)  # first row of t's window

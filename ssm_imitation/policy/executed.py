@@ -39,9 +39,15 @@ class ExecutedPolicy(TensorDictSequential):
 
     def forward(self, tensordict: TensorDictBase, *args, **kwargs) -> TensorDictBase:
         t0 = time.perf_counter()
-        out = super().forward(tensordict, *args, **kwargs)
-        self.seconds += time.perf_counter() - t0
-        self.calls += 1
+        if args or kwargs or self._select_before_return or self.inplace is not None:
+            out = super().forward(tensordict, *args, **kwargs)
+        else:  # what TensorDictSequential does here (each module in place), without its per-call overhead
+            out = tensordict
+            for module in self.module:
+                out = module(out)
+        stats = self.__dict__  # plain attributes: skips nn.Module.__setattr__ (microseconds per call)
+        stats["seconds"] += time.perf_counter() - t0
+        stats["calls"] += 1
         return out
 
 
