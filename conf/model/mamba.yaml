@@ -12,3 +12,4 @@ gmlp: false        # Mamba's gated branch SiLU(z) * y inside the block
 dropout: 0.25      # between the output linear layers (retention 0.75)
 dt_rank: auto      # rank of the delta projection (auto = ceil(d_model / 16))
 a_init: ${a_init}  # A initialisation and whether it is learned (conf/a_init)
+scan: auto         # sequence-mode selective scan: numba (CPU), torch (chunked, any device), auto (numba on the CPU, torch on a GPU)

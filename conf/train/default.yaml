@@ -8,5 +8,6 @@ horizon: 1             # predict the leader this many model steps ahead (1 = 100
 val_fraction: 0.17     # share of the training demos held out for model selection (18 -> 3)
 checkpoint_every: 10   # epochs between resumable checkpoints (train_state.pt, model.safetensors)
 num_threads: 1         # torch CPU threads per run (these small models run fastest on 1; parallel runs do not fight); null = torch's default
+device: cpu            # where training runs: cpu, cuda, or auto (cuda when torch sees one); the trained model executes on the CPU
 seed: null             # seed of the weights' initialisation and the batch order (a training replicate); null = the root seed
 # robust: the robustness measures, from the config group robust/ (conf/robust/*.yaml)

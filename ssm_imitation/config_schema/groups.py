@@ -226,6 +226,7 @@ class Train(Group):
     checkpoint_every: Count  # epochs
     num_threads: Count | None  # null = torch's default
     seed: Index | None  # a training replicate's seed; null = the root seed
+    device: Literal["cpu", "cuda", "auto"] = "cpu"  # where training runs; auto = cuda when there is one
     robust: Robust
 
 
@@ -265,6 +266,7 @@ class MambaArgs(EncoderArgs):
     dropout: Fraction
     dt_rank: Count | Literal["auto"]
     a_init: AInit | None
+    scan: Literal["auto", "numba", "torch"] = "auto"  # sequence-mode scan; auto = numba on the CPU, torch elsewhere
 
 
 class LSTMArgs(EncoderArgs):
@@ -397,6 +399,16 @@ def _study_jobs(c: dict, choices: dict):
         yield Problem("study.jobs", c["study"]["jobs"], f"must be {n}, the number of runs of study.blocks")
     if c["study"]["job"] is not None and c["study"]["job"] >= n:
         yield Problem("study.job", c["study"]["job"], f"must be < {n} (the study's runs)")
+
+
+@rule("train")
+def _device_present(c: dict, choices: dict):
+    if c["train"]["device"] == "cuda":
+        import torch
+
+        if not torch.cuda.is_available():
+            yield Problem("train.device", "cuda", "no CUDA device here (torch.cuda.is_available() is False); "
+                          "use train.device=cpu or auto")
 
 
 @rule("model", "collect")

@@ -26,6 +26,13 @@ class EpisodeBatch:
     mask: torch.Tensor  # True where step t has a target (t < T_i - horizon)
     lengths: list[int]  # T_i, model steps
 
+    def to(self, device: torch.device) -> EpisodeBatch:
+        """The batch with its tensors on `device` (itself when they are there)."""
+        if self.obs.device == torch.device(device):
+            return self
+        return EpisodeBatch(self.obs.to(device), self.is_init.to(device), self.target.to(device),
+                            self.mask.to(device), self.lengths)
+
 
 def make_batch(episodes: list[TensorDictBase], horizon: int) -> EpisodeBatch:
     """Pad `episodes` (each [T_i]) into one batch with targets `horizon` model steps ahead."""

@@ -161,6 +161,6 @@ def load_train_state(path: str | Path) -> dict | None:
     if not path.is_file():
         return None
     try:
-        return torch.load(path, weights_only=True)
+        return torch.load(path, weights_only=True, map_location="cpu")
     except Exception as e:  # torch raises several types for a damaged pickle/zip
         raise CheckpointError(f"{path} is damaged ({e}); delete it to train from scratch") from e

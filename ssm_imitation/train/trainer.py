@@ -16,7 +16,6 @@ checkpoint and ends with the same weights as an uninterrupted one.
 
 from __future__ import annotations
 
-import copy
 import csv
 import hashlib
 import io
@@ -45,13 +44,15 @@ from ssm_imitation.train.checkpoint import (
     save_checkpoint,
     save_train_state,
 )
+from ssm_imitation.train.device import resolve_device
 
 log = logging.getLogger(__name__)
 
 STD_FLOOR = 1e-4  # smallest normalisation std, in the channel's unit (rad or N*m): constant channels
 LOSS_CSV = "loss_curve.csv"
 LOSS_PNG = "figures/loss_curve.png"
-# Config subtrees that decide what a training run computes (data.root and train.checkpoint_every do not).
+# Config subtrees that decide what a training run computes (data.root, train.checkpoint_every, and the
+# execution choices train.device and model.scan do not).
 TRAIN_KEY_GROUPS = ("seed", "task", "collect", "bilateral", "data", "model", "window", "a_init", "train")
 
 
@@ -89,7 +90,9 @@ def train_key(cfg: DictConfig) -> str:
              for k in TRAIN_KEY_GROUPS if k in cfg}
     if isinstance(parts.get("data"), dict):
         parts["data"] = {k: v for k, v in parts["data"].items() if k != "root"}
-    parts["train"] = {k: v for k, v in parts["train"].items() if k != "checkpoint_every"}
+    parts["train"] = {k: v for k, v in parts["train"].items() if k not in ("checkpoint_every", "device")}
+    if isinstance(parts.get("model"), dict):  # how the scan is computed: the same numbers to rounding
+        parts["model"] = {k: v for k, v in parts["model"].items() if k != "scan"}
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -140,8 +143,9 @@ def _train_epoch(model, optimizer, fit, tc, chunk: int | None, gen: torch.Genera
     total, count = 0.0, 0
     norms = []
     params = [p for p in model.parameters() if p.requires_grad]
+    device = model.obs_mean.device
     for start in range(0, len(order), tc.batch_size):
-        batch = make_batch([fit[i] for i in order[start:start + tc.batch_size]], tc.horizon)
+        batch = make_batch([fit[i] for i in order[start:start + tc.batch_size]], tc.horizon).to(device)
         batch.obs = perturb_inputs(model, batch.obs, tc.robust, gen)
         t_max = batch.obs.shape[1]
         step = chunk or t_max
@@ -179,10 +183,10 @@ def perturb_inputs(model, obs: torch.Tensor, robust: DictConfig, gen: torch.Gene
     a sequence hidden (set to the demos' mean) with probability `channel_dropout`. Drawn from `gen`
     (the batch-order generator: a resumed run draws the same)."""
     noise, drop = float(robust.input_noise_std), float(robust.channel_dropout)
-    if noise > 0:
-        obs = obs + noise * model.obs_std * torch.randn(obs.shape, generator=gen)
+    if noise > 0:  # drawn on the CPU (the generator's device), so every device draws the same
+        obs = obs + noise * model.obs_std * torch.randn(obs.shape, generator=gen).to(obs.device)
     if drop > 0:
-        hidden = torch.rand(obs.shape[0], 1, obs.shape[2], generator=gen) < drop
+        hidden = (torch.rand(obs.shape[0], 1, obs.shape[2], generator=gen) < drop).to(obs.device)
         obs = torch.where(hidden, model.obs_mean.expand_as(obs), obs)
     return obs
 
@@ -198,7 +202,7 @@ def feed_back(obs: torch.Tensor, predicted: torch.Tensor, share: float, horizon:
     goes, so this is what the policy will see of its own errors in closed loop. The gripper
     (held by the object when grasping) and the torques keep their recorded values."""
     fed = obs.clone()
-    use = torch.rand(obs.shape[0], obs.shape[1] - horizon, 1, generator=gen) < share
+    use = (torch.rand(obs.shape[0], obs.shape[1] - horizon, 1, generator=gen) < share).to(obs.device)
     fed[:, horizon:, ARM_ANGLES] = torch.where(use, predicted[:, :-horizon, ARM_ANGLES], obs[:, horizon:, ARM_ANGLES])
     return fed
 
@@ -217,7 +221,7 @@ def execution_bounds(model, fit, horizon: int, robust: DictConfig) -> None:
 
 def validation_loss(model, episodes, horizon: int) -> float:
     """Mean normalised squared error of whole-episode predictions (eval mode)."""
-    batch = make_batch(episodes, horizon)
+    batch = make_batch(episodes, horizon).to(model.obs_mean.device)
     pred = eval_pass(model, batch.obs, batch.is_init)[ACTION]
     with torch.no_grad():
         se = _squared_error(model, pred, batch.target, batch.mask)
@@ -270,12 +274,14 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
     from ssm_imitation.report.figures import plot_loss_curve
 
     (fit_ids, val_ids), (fit, val) = ids, episodes
+    device = resolve_device(tc.get("device"))
     torch.manual_seed(derive_seed(seed, "train", "init"))
-    model = build_model(model_cfg)
+    model = build_model(model_cfg)  # initialised on the CPU: the same weights whatever the device
     model.set_normalization(*normalization_stats(fit, int(tc.horizon)))
     execution_bounds(model, fit, int(tc.horizon), tc.robust)
-    if not any(p.requires_grad for p in model.parameters()):
+    if not any(p.requires_grad for p in model.parameters()):  # nothing to train: fitted on the CPU
         return _fit_baseline(model, tc, run_dir, key=key, record=record, ids=ids, episodes=episodes)
+    model.to(device)
     optimizer = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad],
                                   lr=float(tc.lr), weight_decay=float(tc.weight_decay))
     gen = torch.Generator().manual_seed(derive_seed(seed, "train", "shuffle"))
@@ -303,7 +309,7 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
         save_checkpoint(run_dir / MODEL_FILE, best["weights"], record, info)
         _write_loss_curve(run_dir, history)
         save_train_state(run_dir / TRAIN_STATE_FILE, {
-            "key": key, "model": model.state_dict(), "optimizer": optimizer.state_dict(),
+            "key": key, "model": _on_cpu(model.state_dict()), "optimizer": optimizer.state_dict(),
             "torch_rng": torch.get_rng_state(), "shuffle_rng": gen.get_state(), "history": history, "best": best})
 
     epochs = int(tc.epochs)
@@ -324,7 +330,7 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
             raise ConfigError(f"training diverged at epoch {epoch + 1} (train loss {train_loss}, val loss {val_loss});"
                               " lower train.lr or set train.grad_clip")
         if val_loss < best["val_loss"]:
-            best = {"epoch": epoch + 1, "val_loss": val_loss, "weights": copy.deepcopy(model.state_dict())}
+            best = {"epoch": epoch + 1, "val_loss": val_loss, "weights": _on_cpu(model.state_dict())}
         bar.set_postfix(train=f"{train_loss:.4f}", val=f"{val_loss:.4f}", best=best["epoch"])
         if (epoch + 1) % int(tc.checkpoint_every) == 0 or epoch + 1 == epochs:
             checkpoint()
@@ -336,11 +342,16 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
         plot_loss_curve(history, run_dir / LOSS_PNG)
 
     model.load_state_dict(best["weights"])
-    model.eval()
+    model.cpu().eval()  # executed on the CPU (Mamba's fused step kernel) whatever it trained on
     log.info("trained %d epochs, best val %.5f at epoch %d", len(history), best["val_loss"], best["epoch"])
     return TrainResult(model=model, checkpoint=run_dir / MODEL_FILE, history=history, best_epoch=best["epoch"],
                        best_val_loss=best["val_loss"], fit_episodes=fit_ids, val_episodes=val_ids,
                        resumed_from_epoch=resumed_from)
+
+
+def _on_cpu(state: dict) -> dict:
+    """A detached CPU copy of a state dict (what checkpoints store, whatever the training device)."""
+    return {k: v.detach().to("cpu", copy=True) for k, v in state.items()}
 
 
 def _fit_baseline(model, tc: DictConfig, run_dir: Path, *, key: str, record: dict, ids, episodes) -> TrainResult:
