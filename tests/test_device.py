@@ -12,7 +12,7 @@ from ssm_imitation.config_schema import config_problems
 from ssm_imitation.errors import ConfigError
 from ssm_imitation.keys import ACTION, IS_INIT, MAMBA_CONV, MAMBA_SSM, NEXT, OBSERVATION
 from ssm_imitation.models import Mamba
-from ssm_imitation.models.selective_scan import selective_scan, selective_scan_torch
+from ssm_imitation.models.selective_scan import selective_scan, selective_scan_torch, ssm_numba, ssm_torch
 from ssm_imitation.train.device import resolve_device
 
 
@@ -82,9 +82,27 @@ def test_mamba_torch_scan_equals_numba_scan_in_sequence_and_training():
     for other in ("torch", "auto"):
         for a, b in zip(outs["numba"], outs[other]):
             assert ((a - b).abs() / (1.0 + a.abs())).max() < 1e-5
-    assert models["auto"]._scan_fn(torch.device("cpu")) is selective_scan
-    assert models["auto"]._scan_fn(torch.device("meta")) is selective_scan_torch
+    assert models["auto"]._scan_fn(torch.device("cpu")) is ssm_numba
+    assert models["auto"]._scan_fn(torch.device("meta")) is ssm_torch
     with pytest.raises(RuntimeError, match="model.scan=numba runs on the CPU only"):
         models["numba"]._scan_fn(torch.device("meta"))
     with pytest.raises(ValueError, match="scan must be one of"):
         Mamba(scan="cuda")
+
+
+@pytest.mark.parametrize("gated", [False, True])
+def test_fused_ssm_op_equals_torch_ops(gated):
+    """softplus, scan, D skip and gate in one numba op (the CPU block) against the torch ops (float64)."""
+    (x, dt, a, b, c, h0), reset = _scan_inputs(torch.float64, nt=33)
+    g = torch.Generator().manual_seed(2)
+    d_skip = torch.randn(x.shape[-1], generator=g, dtype=torch.float64)
+    z = torch.randn(x.shape, generator=g, dtype=torch.float64) if gated else None
+    inputs = [x, dt * 3 - 1, a, b, c, h0, d_skip] + ([z] if gated else [])
+    outs = []
+    for op in (ssm_numba, ssm_torch):
+        args = [v.clone().requires_grad_() for v in inputs]
+        y, hs = op(*args[:6], reset, *args[6:])
+        (y.sin().sum() + hs.cos().sum()).backward()
+        outs.append([y.detach(), hs.detach(), *(v.grad for v in args)])
+    for numba_v, torch_v in zip(*outs):  # dA sums over every step: the chunked scan's rounding shows most there
+        assert ((numba_v - torch_v).abs() / (1.0 + numba_v.abs())).max() < 1e-8

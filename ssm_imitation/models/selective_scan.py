@@ -15,6 +15,7 @@ compiled loop over time without transcendental functions, parallel over the batc
 
 from __future__ import annotations
 
+import math
 import os
 
 import numba
@@ -35,9 +36,10 @@ def _phi(z, em1):
 
 
 @numba.njit(parallel=True, cache=True, fastmath=_FASTMATH)
-def _scan_fwd(x, inv_a, bm, cm, h0, reset, em1, y, hs):
+def _scan_fwd(x, inv_a, bm, cm, h0, reset, em1, d_skip, gate, gated, y, hs):
     """Layout with d_inner last: x [B,T,D]; inv_a = 1/A [N,D]; bm, cm [B,T,N]; h0 [B,N,D];
-    em1 = expm1(delta A) [B,T,N,D]. Bbar x = delta phi(z) B x = em1 / A * B * x. Fills y, hs."""
+    em1 = expm1(delta A) [B,T,N,D]. Bbar x = delta phi(z) B x = em1 / A * B * x. Fills hs and
+    y = (C . h + d_skip * x) * (gate [B,T,D] when `gated`)."""
     nb, nt, nd = x.shape
     ns = inv_a.shape[0]
     for b in numba.prange(nb):
@@ -48,7 +50,8 @@ def _scan_fwd(x, inv_a, bm, cm, h0, reset, em1, y, hs):
                 h[n, d] = h0[b, n, d]
         for t in range(nt):
             keep = 0.0 if reset[b, t] else 1.0
-            yacc[:] = 0.0
+            for d in range(nd):
+                yacc[d] = d_skip[d] * x[b, t, d]
             for n in range(ns):
                 bn = bm[b, t, n]
                 cn = cm[b, t, n]
@@ -58,12 +61,17 @@ def _scan_fwd(x, inv_a, bm, cm, h0, reset, em1, y, hs):
                     h[n, d] = hn
                     hs[b, t, n, d] = hn
                     yacc[d] += cn * hn
-            for d in range(nd):
-                y[b, t, d] = yacc[d]
+            if gated:
+                for d in range(nd):
+                    y[b, t, d] = yacc[d] * gate[b, t, d]
+            else:
+                for d in range(nd):
+                    y[b, t, d] = yacc[d]
 
 
 @numba.njit(parallel=True, cache=True, fastmath=_FASTMATH)
-def _scan_bwd(x, delta, a, inv_a, bm, cm, h0, reset, em1, hs, dy, dhs, has_dhs, dx, ddelta, da_b, db, dc, dh0):
+def _scan_bwd(x, delta, a, inv_a, bm, cm, h0, reset, em1, hs, dy, dhs, has_dhs, d_skip, gate, gated,
+              dx, ddelta, da_b, db, dc, dh0, dd_b, dgate):
     """Reverse pass in the layout of `_scan_fwd`; with k = Bbar/B = em1/A:
     dk/ddelta = exp(z), dk/dA = delta^2 phi'(z), dAbar/ddelta = A exp(z), dAbar/dA = delta exp(z)."""
     nb, nt, nd = x.shape
@@ -71,13 +79,23 @@ def _scan_bwd(x, delta, a, inv_a, bm, cm, h0, reset, em1, hs, dy, dhs, has_dhs, 
     for b in numba.prange(nb):
         g = np.zeros((ns, nd))  # dL/dh_t flowing back from step t + 1
         da_acc = np.zeros((ns, nd))
+        dd_acc = np.zeros(nd)
         gx = np.empty(nd)
         gdt = np.empty(nd)
+        gy = np.empty(nd)  # dL/d(C . h + d_skip x)
+        ysc = np.empty(nd)  # C . h (for the gate's gradient)
         for t in range(nt - 1, -1, -1):
             keep = 0.0 if reset[b, t] else 1.0
             prev = hs[b, t - 1] if t > 0 else h0[b]
             gx[:] = 0.0
             gdt[:] = 0.0
+            ysc[:] = 0.0
+            if gated:
+                for d in range(nd):
+                    gy[d] = dy[b, t, d] * gate[b, t, d]
+            else:
+                for d in range(nd):
+                    gy[d] = dy[b, t, d]
             for n in range(ns):
                 bn = bm[b, t, n]
                 cn = cm[b, t, n]
@@ -86,7 +104,7 @@ def _scan_bwd(x, delta, a, inv_a, bm, cm, h0, reset, em1, hs, dy, dhs, has_dhs, 
                 for d in range(nd):
                     dt = delta[b, t, d]
                     xv = x[b, t, d]
-                    dyv = dy[b, t, d]
+                    dyv = gy[d]
                     an = a[n, d]
                     hn = hs[b, t, n, d]
                     hp = prev[n, d] * keep
@@ -94,6 +112,7 @@ def _scan_bwd(x, delta, a, inv_a, bm, cm, h0, reset, em1, hs, dy, dhs, has_dhs, 
                     if has_dhs:
                         gn += dhs[b, t, n, d]
                     dc_acc += hn * dyv
+                    ysc[d] += cn * hn
                     e = em1[b, t, n, d]
                     ea = e + 1.0
                     k = e * inv_a[n, d]
@@ -101,22 +120,28 @@ def _scan_bwd(x, delta, a, inv_a, bm, cm, h0, reset, em1, hs, dy, dhs, has_dhs, 
                     gx[d] += gn * k * bn
                     db_acc += gn * k * xv
                     gdt[d] += gn * ea * (hp * an + bx)
-                    z = dt * an
-                    if abs(z) < _SMALL_D:
-                        dphi = 0.5 + z * (1.0 / 3.0 + z * (1.0 / 8.0 + z * (1.0 / 30.0 + z * (1.0 / 144.0 + z * (1.0 / 840.0)))))
+                    zz = dt * an
+                    if abs(zz) < _SMALL_D:
+                        dphi = 0.5 + zz * (1.0 / 3.0 + zz * (1.0 / 8.0 + zz * (1.0 / 30.0 + zz * (1.0 / 144.0 + zz * (1.0 / 840.0)))))
                     else:
-                        dphi = (z * ea - e) / (z * z)
+                        dphi = (zz * ea - e) / (zz * zz)
                     da_acc[n, d] += gn * dt * (hp * ea + dt * dphi * bx)
                     g[n, d] = gn * ea * keep
                 db[b, t, n] = db_acc
                 dc[b, t, n] = dc_acc
             for d in range(nd):
-                dx[b, t, d] = gx[d]
+                xv = x[b, t, d]
+                dx[b, t, d] = gx[d] + gy[d] * d_skip[d]
+                dd_acc[d] += gy[d] * xv
                 ddelta[b, t, d] = gdt[d]
+                if gated:
+                    dgate[b, t, d] = dy[b, t, d] * (ysc[d] + d_skip[d] * xv)
         for n in range(ns):
             for d in range(nd):
                 dh0[b, n, d] = g[n, d]
                 da_b[b, n, d] = da_acc[n, d]
+        for d in range(nd):
+            dd_b[b, d] = dd_acc[d]
 
 
 def _np(t: torch.Tensor) -> np.ndarray:
@@ -128,38 +153,62 @@ def _use_torch_threads() -> None:
 
 
 class _SelectiveScan(torch.autograd.Function):
-    """Tensors in the kernels' layout (d_inner last): A [N, D], h0 [B, N, D], hs [B, T, N, D]."""
+    """Tensors in the kernels' layout (d_inner last): A [N, D], h0 [B, N, D], hs [B, T, N, D].
+    `dt` is delta, or its pre-softplus input when `softplus` (torch's softplus, threshold 20);
+    d_skip [D]; z [B, T, D] (the gate SiLU(z)) or None. The transcendental functions run in
+    torch (SIMD), the loops over time in numba."""
 
     @staticmethod
-    def forward(ctx, x, delta, a, bm, cm, h0, reset):
+    def forward(ctx, x, dt, a, bm, cm, h0, reset, d_skip, z, softplus):
         _use_torch_threads()
         nb, nt, nd = x.shape
         y = x.new_empty(nb, nt, nd)
         hs = x.new_empty(nb, nt, a.shape[0], nd)
         a_c = a.detach().contiguous()
-        em1 = (delta.detach().contiguous()[:, :, None, :] * a_c).expm1_()  # [B, T, N, D], SIMD in torch
+        delta = torch.nn.functional.softplus(dt.detach()) if softplus else dt.detach().contiguous()
+        em1 = (delta[:, :, None, :] * a_c).expm1_()  # [B, T, N, D], SIMD in torch
         inv_a = 1.0 / a_c
-        _scan_fwd(_np(x), _np(inv_a), _np(bm), _np(cm), _np(h0), _np(reset), em1.numpy(), y.numpy(), hs.numpy())
-        ctx.save_for_backward(x, delta, a, inv_a, bm, cm, h0, reset, em1, hs)
+        gate = torch.nn.functional.silu(z.detach()) if z is not None else x.new_zeros(1, 1, 1)
+        _scan_fwd(_np(x), _np(inv_a), _np(bm), _np(cm), _np(h0), _np(reset), em1.numpy(), _np(d_skip), _np(gate),
+                  z is not None, y.numpy(), hs.numpy())
+        ctx.save_for_backward(x, dt, delta, a, inv_a, bm, cm, h0, reset, em1, hs, d_skip, z, gate)
+        ctx.softplus = softplus
         ctx.set_materialize_grads(False)
         return y, hs
 
     @staticmethod
     def backward(ctx, dy, dhs):
         _use_torch_threads()
-        x, delta, a, inv_a, bm, cm, h0, reset, em1, hs = ctx.saved_tensors
+        x, dt, delta, a, inv_a, bm, cm, h0, reset, em1, hs, d_skip, z, gate = ctx.saved_tensors
         if dy is None:
             dy = torch.zeros_like(x)
         has_dhs = dhs is not None
         dhs_np = _np(dhs) if has_dhs else np.zeros((1, 1, 1, 1), dtype=_np(x).dtype)
+        gated = z is not None
         dx, ddelta = torch.empty_like(x), torch.empty_like(delta)
         db, dc = torch.empty_like(bm), torch.empty_like(cm)
         dh0 = torch.empty_like(h0)
         da_b = x.new_empty(x.shape[0], *a.shape)
+        dd_b = x.new_empty(x.shape[0], x.shape[2])
+        dgate = torch.empty_like(x) if gated else x.new_empty(1, 1, 1)
         _scan_bwd(_np(x), _np(delta), _np(a), _np(inv_a), _np(bm), _np(cm), _np(h0), _np(reset), em1.numpy(),
-                  _np(hs), _np(dy), dhs_np, has_dhs, dx.numpy(), ddelta.numpy(), da_b.numpy(), db.numpy(),
-                  dc.numpy(), dh0.numpy())
-        return dx, ddelta, da_b.sum(0), db, dc, dh0, None
+                  _np(hs), _np(dy), dhs_np, has_dhs, _np(d_skip), _np(gate), gated, dx.numpy(), ddelta.numpy(),
+                  da_b.numpy(), db.numpy(), dc.numpy(), dh0.numpy(), dd_b.numpy(), dgate.numpy())
+        if ctx.softplus:
+            ddelta = torch.ops.aten.softplus_backward(ddelta, dt.detach(), 1.0, 20.0)
+        dz = torch.ops.aten.silu_backward(dgate, z.detach()) if gated else None
+        return dx, ddelta, da_b.sum(0), db, dc, dh0, None, dd_b.sum(0), dz, None
+
+
+def _check_shapes(x, delta, A, B, C):
+    nb, nt, nd = x.shape
+    if A.shape[0] != nd or B.shape != (nb, nt, A.shape[1]) or C.shape != B.shape or delta.shape != x.shape:
+        raise ValueError(f"selective_scan shapes disagree: x {tuple(x.shape)}, delta {tuple(delta.shape)}, "
+                         f"A {tuple(A.shape)}, B {tuple(B.shape)}, C {tuple(C.shape)}")
+    if x.device.type != "cpu":
+        raise RuntimeError(f"selective_scan (numba) runs on the CPU only, got tensors on {x.device}; use selective_scan_torch")
+    if bool((A == 0).any()):
+        raise ValueError("selective_scan needs A != 0 (Bbar = expm1(delta A) / A * B)")
 
 
 def selective_scan(x, delta, A, B, C, h0=None, reset=None):
@@ -178,20 +227,29 @@ def selective_scan(x, delta, A, B, C, h0=None, reset=None):
         hs [batch, T, d_inner, d_state] (h_t after step t). Differentiable in every tensor
         argument except `reset`.
     """
+    _check_shapes(x, delta, A, B, C)
     nb, nt, nd = x.shape
-    if A.shape[0] != nd or B.shape != (nb, nt, A.shape[1]) or C.shape != B.shape or delta.shape != x.shape:
-        raise ValueError(f"selective_scan shapes disagree: x {tuple(x.shape)}, delta {tuple(delta.shape)}, "
-                         f"A {tuple(A.shape)}, B {tuple(B.shape)}, C {tuple(C.shape)}")
-    if h0 is None:
-        h0 = x.new_zeros(nb, nd, A.shape[1])
-    if reset is None:
-        reset = torch.zeros(nb, nt, dtype=torch.bool)
-    if x.device.type != "cpu":
-        raise RuntimeError(f"selective_scan (numba) runs on the CPU only, got tensors on {x.device}; use selective_scan_torch")
-    if bool((A == 0).any()):
-        raise ValueError("selective_scan needs A != 0 (Bbar = expm1(delta A) / A * B)")
-    y, hs = _SelectiveScan.apply(x, delta, A.T, B, C, h0.transpose(1, 2), reset.to(torch.bool))
+    h0 = x.new_zeros(nb, nd, A.shape[1]) if h0 is None else h0
+    reset = torch.zeros(nb, nt, dtype=torch.bool) if reset is None else reset
+    y, hs = _SelectiveScan.apply(x, delta, A.T, B, C, h0.transpose(1, 2), reset.to(torch.bool), x.new_zeros(nd), None,
+                                 False)
     return y, hs.transpose(2, 3)
+
+
+def ssm_numba(x, dt, A, B, C, h0, reset, d_skip, z=None):
+    """The SSM of a Mamba block in one numba op: y = (scan(x, softplus(dt)) + d_skip * x) * SiLU(z)
+    (no gate when z is None), and the state trace; arguments as `selective_scan`, `dt` before the
+    softplus (torch's, threshold 20), d_skip [d_inner], z [batch, T, d_inner]."""
+    _check_shapes(x, dt, A, B, C)
+    y, hs = _SelectiveScan.apply(x, dt, A.T, B, C, h0.transpose(1, 2), reset.to(torch.bool), d_skip, z, True)
+    return y, hs.transpose(2, 3)
+
+
+def ssm_torch(x, dt, A, B, C, h0, reset, d_skip, z=None):
+    """`ssm_numba` in plain torch ops (the chunked `selective_scan_torch`): any device, `torch.export`."""
+    y, hs = selective_scan_torch(x, torch.nn.functional.softplus(dt), A, B, C, h0, reset)
+    y = y + d_skip * x
+    return (y * torch.nn.functional.silu(z) if z is not None else y), hs
 
 
 SCAN_CHUNK = 16  # steps per chunk of the torch scan: a [chunk, chunk] decay matrix per channel, T / chunk serial steps
