@@ -1,6 +1,9 @@
 """Collection speed: real-time factor (simulated s per wall s) of teleoperated demos on one core.
 
-    python tools/bench_collect.py [--tasks cup_placing case_loading] [--trials 2]
+    python tools/bench_collect.py [--tasks cup_placing case_loading] [--trials 2] [--before a3ac728|none]
+
+With --before (default: main before issue 16) the same bench of that commit runs first, in its own
+process, so one run prints the before and after tables.
 
 For each task, in the same process, on one CPU core (sched_setaffinity, one thread):
   teleop     a full collection trial: operator + leader + four-channel bilateral + follower and
@@ -23,6 +26,8 @@ os.environ.setdefault("MKL_NUM_THREADS", "1")
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 import time  # noqa: E402
+
+from _before import BEFORE, run_script  # noqa: E402
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
@@ -82,7 +87,11 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--tasks", nargs="+", default=["up_down_repetitive", "up_down_twice", "cup_placing", "case_loading"])
     p.add_argument("--trials", type=int, default=2, help="measured trials per task (after one warm-up)")
+    p.add_argument("--before", default=BEFORE,
+                    help="git ref whose version of this bench runs first, in its own process (none = skip)")
     args = p.parse_args()
+    if args.before != "none":
+        run_script(args.before, "bench_collect.py", ["--tasks", *args.tasks, "--trials", str(args.trials)])
     core = _one_core()
     rows = [bench(t, args.trials) for t in args.tasks]
     print(f"real-time factor (simulated s / wall s), one core (cpu {core}), two arms at 2 ms")

@@ -1,7 +1,10 @@
 """Cost of the BILATERAL controller: one control period (100 ms = 50 substeps of 2 ms) against 50 raw
 `mujoco.mj_step` calls on the same compiled model, in the same process.
 
-    python tools/bench_controller.py [--periods 200] [--repeats 7]
+    python tools/bench_controller.py [--periods 200] [--repeats 7] [--before a3ac728|none]
+
+With --before (default: main before issue 16) the same bench of that commit runs first, in its own
+process, so one run prints the before and after tables.
 
 Rows (per control period; median over `repeats` interleaved rounds, ratio per round):
   raw mj_step x50            the follower's compiled model alone (reference)
@@ -20,6 +23,7 @@ import time
 
 import mujoco
 import numpy as np
+from _before import BEFORE, run_script
 
 import ssm_imitation.robot  # noqa: F401  registers CraneX7 and BILATERAL
 from ssm_imitation.control import LeaderReference, PolicyReference
@@ -62,7 +66,11 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--periods", type=int, default=200, help="control periods per timing")
     ap.add_argument("--repeats", type=int, default=7, help="interleaved timing rounds (median is printed)")
+    ap.add_argument("--before", default=BEFORE,
+                    help="git ref whose version of this bench runs first, in its own process (none = skip)")
     args = ap.parse_args()
+    if args.before != "none":
+        run_script(args.before, "bench_controller.py", ["--periods", str(args.periods), "--repeats", str(args.repeats)])
 
     import robosuite
 

@@ -1,17 +1,18 @@
-"""Encoder speed against the pure-PyTorch `mambapy` reference, in one process, on 1 and 2 threads.
+"""Encoder speed against the pure-PyTorch `mambapy` reference, in one process, on 1 and 2 threads:
+main's code before issue 16 ("before", `tools/_before.py`) and the current code ("after") side by side.
 
-    python tools/bench_encoders.py [--repeats 5] [--threads 1 2]
+    python tools/bench_encoders.py [--repeats 5] [--threads 1 2] [--before a3ac728]
 
-Rows (each the median of `--repeats` timed repeats; ratio = reference time / ours):
+Rows (each the median of `--repeats` timed rounds; ratio = reference time / before or after time):
 - scan: selective scan forward + backward, x, delta, A, B, C for d_inner 32, d_state 4, B = 18,
   T = 200 and 600. Reference: mambapy's `pscan` on the same ZOH-discretised inputs (its output
   and input gradients are checked equal to ours), and mambapy's own `selective_scan` (Euler B).
 - block: one Mamba block with the gated MLP, forward + backward, u [18, T, 16], against
-  mambapy's `MambaBlock` of the same sizes.
-- step: one control step at batch 1 (no autograd): our encoder's `Mamba.step` (input linear,
-  block, 3 output layers) and its TensorDict call, against mambapy's `Mamba.step` (one layer).
+  mambapy's `MambaBlock` of the same sizes (the same weights before and after).
+- step: the policy call at batch 1 (no autograd, step mode): the Mamba encoder's TensorDict call
+  and the `ExecutedPolicy` around it, against mambapy's `Mamba.step` (one layer).
 - transformer step: the TensorDict call with a full context of 20, 200, 600 rows (O(context))
-  beside the Mamba TensorDict call (O(1)).
+  against the Mamba TensorDict call (O(1)), current code only.
 Needs the `bench` extra (mambapy).
 """
 
@@ -22,6 +23,7 @@ import statistics
 import time
 
 import torch
+from _before import BEFORE, load
 from mambapy.mamba import Mamba as RefMamba
 from mambapy.mamba import MambaBlock as RefBlock
 from mambapy.mamba import MambaConfig
@@ -32,16 +34,18 @@ from ssm_imitation.keys import IS_INIT, MAMBA_CONV, MAMBA_SSM, OBSERVATION, TRAN
 from ssm_imitation.models import Mamba, Transformer
 from ssm_imitation.models.mamba import MambaBlock
 from ssm_imitation.models.selective_scan import selective_scan
+from ssm_imitation.policy.executed import make_policy
 
 D_INNER, D_STATE, BATCH = 32, 4, 18
+OLD: dict = {}  # module name -> main's module before issue 16 (filled in main())
 
 
-def compare(ref_fn, our_fn, repeats: int, min_s: float = 0.1) -> tuple[float, float, float, float]:
-    """Wall seconds per call of the reference and of ours, and the ratios ref/ours (wall, CPU).
+def compare(ref_fn, *fns, repeats: int, min_s: float = 0.1) -> tuple[list[float], list[float], list[float]]:
+    """Wall seconds per call of the reference and of each of `fns`, and the ratios ref/fn (wall, CPU).
 
-    The two are timed in alternation, `repeats` pairs of at least `min_s` each, so that load
-    from other processes falls on both alike; each figure is the median over the pairs. The CPU
-    ratio (process CPU time) is the one to trust on a loaded machine for single-thread rows.
+    They are timed in alternation, `repeats` rounds of at least `min_s` each, so that load from
+    other processes falls on all alike; each figure is the median over the rounds. The CPU ratio
+    (process CPU time) is the one to trust on a loaded machine for single-thread rows.
     """
     def per_call(fn, n):
         w0, c0 = time.perf_counter(), time.process_time()
@@ -49,12 +53,15 @@ def compare(ref_fn, our_fn, repeats: int, min_s: float = 0.1) -> tuple[float, fl
             fn()
         return (time.perf_counter() - w0) / n, (time.process_time() - c0) / n
 
-    for fn in (ref_fn, our_fn):  # warm up (numba cache load, allocator) before calibrating
+    every = (ref_fn, *fns)
+    for fn in every:  # warm up (numba cache load, allocator) before calibrating
         per_call(fn, 3)
-    counts = [max(1, int(min_s / max(per_call(fn, 3)[0], 1e-7))) for fn in (ref_fn, our_fn)]
-    pairs = [(per_call(ref_fn, counts[0]), per_call(our_fn, counts[1])) for _ in range(repeats)]
-    return (statistics.median(r[0] for r, _ in pairs), statistics.median(o[0] for _, o in pairs),
-            statistics.median(r[0] / o[0] for r, o in pairs), statistics.median(r[1] / o[1] for r, o in pairs))
+    counts = [max(1, int(min_s / max(per_call(fn, 3)[0], 1e-7))) for fn in every]
+    rounds = [[per_call(fn, n) for fn, n in zip(every, counts)] for _ in range(repeats)]
+    med = statistics.median
+    return ([med(r[i][0] for r in rounds) for i in range(len(every))],
+            [med(r[0][0] / r[i][0] for r in rounds) for i in range(1, len(every))],
+            [med(r[0][1] / r[i][1] for r in rounds) for i in range(1, len(every))])
 
 
 def scan_inputs(t: int, dtype=torch.float32):
@@ -80,6 +87,10 @@ def ref_scan_euler(x, delta, a, b, c):
 
 def ours_scan(x, delta, a, b, c):
     return selective_scan(x, delta, a, b, c)[0]
+
+
+def old_scan(x, delta, a, b, c):
+    return OLD["ssm_imitation.models.selective_scan"].selective_scan(x, delta, a, b, c)[0]
 
 
 def fwd_bwd(fn, inputs, grad):
@@ -117,23 +128,34 @@ def bench_threads(threads: int, repeats: int) -> list[tuple]:
     for t in (200, 600):
         inputs = scan_inputs(t)
         grad = torch.randn(BATCH, t, D_INNER)
-        ours = fwd_bwd(ours_scan, inputs, grad)
-        rows.append((f"scan fwd+bwd T={t} vs pscan (ZOH inputs)", *compare(fwd_bwd(ref_scan_zoh, inputs, grad), ours, repeats)))
-        rows.append((f"scan fwd+bwd T={t} vs mambapy selective_scan", *compare(fwd_bwd(ref_scan_euler, inputs, grad), ours, repeats)))
+        ours, old = fwd_bwd(ours_scan, inputs, grad), fwd_bwd(old_scan, inputs, grad)
+        rows.append((f"scan fwd+bwd T={t} vs pscan (ZOH inputs)",
+                     *compare(fwd_bwd(ref_scan_zoh, inputs, grad), old, ours, repeats=repeats)))
+        rows.append((f"scan fwd+bwd T={t} vs mambapy selective_scan",
+                     *compare(fwd_bwd(ref_scan_euler, inputs, grad), old, ours, repeats=repeats)))
     for t in (200, 600):
         torch.manual_seed(0)
         ref = RefBlock(MambaConfig(d_model=16, n_layers=1, d_state=D_STATE, expand_factor=2, d_conv=4))
         mine = MambaBlock(16, D_INNER, D_STATE, 4, 1, True, None)
+        before = OLD["ssm_imitation.models.mamba"].MambaBlock(16, D_INNER, D_STATE, 4, 1, True, None)
+        before.load_state_dict(mine.state_dict())
         u = torch.randn(BATCH, t, 16, requires_grad=True)
         reset = torch.zeros(BATCH, t, dtype=torch.bool)
         h0, c0 = torch.zeros(BATCH, D_INNER, D_STATE), torch.zeros(BATCH, D_INNER, 3)
         grad = torch.randn(BATCH, t, 16)
         rows.append((f"block (gmlp) fwd+bwd T={t} vs mambapy MambaBlock", *compare(
-            lambda: ref(u).backward(grad), lambda: mine(u, reset, h0, c0)[0].backward(grad), repeats)))
+            lambda: ref(u).backward(grad), lambda: before(u, reset, h0, c0)[0].backward(grad),
+            lambda: mine(u, reset, h0, c0)[0].backward(grad), repeats=repeats)))
     return rows
 
 
-def bench_step(repeats: int) -> list[tuple]:
+def _step_td() -> TensorDict:
+    return TensorDict({OBSERVATION: torch.randn(1, 16), IS_INIT: torch.zeros(1, 1, dtype=torch.bool),
+                       MAMBA_SSM: torch.zeros(1, 1, D_INNER, D_STATE), MAMBA_CONV: torch.zeros(1, 1, D_INNER, 3)}, [1])
+
+
+def bench_step(repeats: int) -> tuple[list[tuple], list[tuple]]:
+    """(policy-call rows: ref, before, after; transformer rows: transformer vs the current Mamba call)."""
     torch.set_num_threads(1)
     torch.manual_seed(0)
     ref = RefMamba(MambaConfig(d_model=16, n_layers=1, d_state=D_STATE, expand_factor=2, d_conv=4)).eval()
@@ -144,21 +166,26 @@ def bench_step(repeats: int) -> list[tuple]:
         with torch.inference_mode():
             ref.step(x1, caches)
 
+    def call(module):
+        td = _step_td()
+
+        def run():
+            with torch.no_grad():
+                module(td)
+        return run
+
     rows = []
     for gmlp in (False, True):
         enc = Mamba(gmlp=gmlp).eval()
-        ssm, conv = torch.zeros(1, 1, D_INNER, D_STATE), torch.zeros(1, 1, D_INNER, 3)
-        rows.append((f"step B=1 Mamba.step (gmlp={gmlp}) vs mambapy Mamba.step",
-                     *compare(ref_step, lambda: enc.step(x1, ssm, conv), repeats)))
-    enc = Mamba().eval()
-    td = TensorDict({OBSERVATION: x1, IS_INIT: torch.zeros(1, 1, dtype=torch.bool),
-                     MAMBA_SSM: torch.zeros(1, 1, D_INNER, D_STATE), MAMBA_CONV: torch.zeros(1, 1, D_INNER, 3)}, [1])
-
-    def td_step():
-        with torch.no_grad():
-            enc(td)
-
-    rows.append(("step B=1 Mamba TensorDict call vs mambapy Mamba.step", *compare(ref_step, td_step, repeats)))
+        old = OLD["ssm_imitation.models.mamba"].Mamba(gmlp=gmlp).eval()
+        old.load_state_dict(enc.state_dict())
+        rows.append((f"policy call B=1 Mamba TensorDict (gmlp={gmlp}) vs mambapy Mamba.step",
+                     *compare(ref_step, call(old), call(enc), repeats=repeats)))
+        rows.append((f"policy call B=1 ExecutedPolicy (gmlp={gmlp}) vs mambapy Mamba.step",
+                     *compare(ref_step, call(OLD["ssm_imitation.policy.executed"].make_policy(old)),
+                              call(make_policy(enc)), repeats=repeats)))
+    td_step = call(Mamba().eval())
+    trows = []
     for cap in (20, 200, 600):
         tr = Transformer(context=cap).eval()
         ttd = TensorDict({OBSERVATION: x1, IS_INIT: torch.zeros(1, 1, dtype=torch.bool),
@@ -168,28 +195,40 @@ def bench_step(repeats: int) -> list[tuple]:
             with torch.no_grad():
                 tr(ttd)
 
-        rows.append((f"step B=1 Transformer context={cap} vs Mamba TensorDict call", *compare(tr_step, td_step, repeats)))
-    return rows
+        trows.append((f"step B=1 Transformer context={cap} vs Mamba TensorDict call", *compare(tr_step, td_step, repeats=repeats)))
+    return rows, trows
+
+
+def _print(rows, unit: str, scale: float, threads: int) -> None:
+    for name, times, wall, cpu in rows:
+        ref, before, after = times
+        print(f"{name:<62} {threads:>3} {ref * scale:>9.1f}{unit} {before * scale:>9.1f}{unit} {after * scale:>9.1f}{unit}"
+              f" {wall[0]:>6.1f}x {cpu[0]:>5.1f}x {wall[1]:>6.1f}x {cpu[1]:>5.1f}x", flush=True)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--repeats", type=int, default=5, help="timed repeats per row (median reported)")
+    parser.add_argument("--repeats", type=int, default=5, help="timed rounds per row (median reported)")
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="torch (and numba) thread counts")
+    parser.add_argument("--before", default=BEFORE, help="git ref of the 'before' code (default: main before issue 16)")
     args = parser.parse_args()
+    OLD.update(load(args.before, "ssm_imitation.models.selective_scan", "ssm_imitation.models.mamba",
+                    "ssm_imitation.policy.executed"))
     for t in (200, 600):
         for dtype in (torch.float32, torch.float64):
             print(f"check: scan T={t} {dtype}: output and gradients equal mambapy pscan (ZOH inputs), "
                   f"max rel err {check_scan_equal(t, dtype):.1e}")
-    print(f"\n{'row (reference vs ours)':<62} {'threads':>7} {'ref wall':>11} {'ours wall':>11} "
-          f"{'ratio wall':>10} {'ratio CPU':>9}")
+    print(f"\nbefore = {args.before} (main before issue 16), after = this tree; ratio = reference time / ours "
+          "(wall, and process CPU time)")
+    print(f"{'row (reference vs ours)':<62} {'thr':>3} {'reference':>11} {'before':>11} {'after':>11} "
+          f"{'before wall':>7} {'CPU':>5} {'after wall':>7} {'CPU':>5}")
     for threads in args.threads:
-        for name, ref, ours, ratio, ratio_cpu in bench_threads(threads, args.repeats):
-            print(f"{name:<62} {threads:>7} {ref * 1e3:>9.3f}ms {ours * 1e3:>9.3f}ms {ratio:>9.1f}x {ratio_cpu:>8.1f}x",
-                  flush=True)
-    for name, ref, ours, ratio, ratio_cpu in bench_step(args.repeats):
-        print(f"{name:<62} {1:>7} {ref * 1e6:>9.1f}us {ours * 1e6:>9.1f}us {ratio:>9.1f}x {ratio_cpu:>8.1f}x",
-              flush=True)
+        _print(bench_threads(threads, args.repeats), "ms", 1e3, threads)
+    rows, trows = bench_step(args.repeats)
+    _print(rows, "us", 1e6, 1)
+    print()
+    for name, (tr, ours), (wall,), (cpu,) in trows:
+        print(f"{name:<62} {1:>3} {tr * 1e6:>9.1f}us {ours * 1e6:>9.1f}us  {wall:>6.1f}x {cpu:>5.1f}x", flush=True)
 
 
 if __name__ == "__main__":

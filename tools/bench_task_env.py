@@ -1,7 +1,10 @@
 """Cost of one task-env control period (TaskEnv.step: BILATERAL controller, contact bookkeeping,
 observables once per period) against references in the same process, per task.
 
-    python tools/bench_task_env.py [--periods 40] [--repeats 3] [--tasks cup_placing case_loading]
+    python tools/bench_task_env.py [--periods 40] [--repeats 3] [--tasks cup_placing case_loading] [--before a3ac728|none]
+
+With --before (default: main before issue 16) the same bench of that commit runs first, in its own
+process, so one run prints the before and after tables.
 
 Rows (best of `repeats`, rows interleaved, per 100 ms control period = 50 substeps):
   raw mj_step x50         the task's compiled model alone, arm unpowered (reference)
@@ -19,6 +22,7 @@ import time
 
 import mujoco
 import numpy as np
+from _before import BEFORE, run_script
 
 from ssm_imitation.config import compose
 from ssm_imitation.control import LeaderReference, PolicyReference
@@ -85,7 +89,11 @@ def main():
     ap.add_argument("--periods", type=int, default=40, help="control periods per timing")
     ap.add_argument("--repeats", type=int, default=3, help="timings per row (best is kept)")
     ap.add_argument("--tasks", nargs="+", default=["up_down_repetitive", "cup_placing", "case_loading"])
+    ap.add_argument("--before", default=BEFORE,
+                    help="git ref whose version of this bench runs first, in its own process (none = skip)")
     args = ap.parse_args()
+    if args.before != "none":
+        run_script(args.before, "bench_task_env.py", ["--periods", str(args.periods), "--repeats", str(args.repeats), "--tasks", *args.tasks])
     period = 0.1
     for task in args.tasks:
         rows = bench(task, args.periods, args.repeats)
