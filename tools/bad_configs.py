@@ -58,8 +58,6 @@ BAD_PAIRS: list[tuple[tuple[str, ...], str]] = [
     (("bilateral.policy_reference=spline",), "bilateral.policy_reference"),
     (("stages=[train,evaluate]",), "stages"),
     (("evaluate.video_camera=ceiling",), "evaluate.video_camera"),
-    (("train.device=gpu",), "train.device"),
-    (("model.scan=cuda",), "model.scan"),
     (("evaluate.hf_cutoff_hz=7",), "evaluate.hf_cutoff_hz"),
     (("window.length=500",), "window.length"),
     (("model.obs_dim=12",), "model.obs_dim"),
@@ -68,6 +66,8 @@ BAD_PAIRS: list[tuple[tuple[str, ...], str]] = [
     (("+model=transformer", "model.n_heads=3"), "model.n_heads"),
     (("+model=transformer", "task.control_period=0"), "task.control_period"),
     (("+model=lstm", "a_init=fixed_0.5"), "a_init"),
+    (("train.device=gpu",), "train.device"),
+    (("model.scan=cuda",), "model.scan"),
 ]
 
 

@@ -112,7 +112,8 @@ def _scan_bwd(x, delta, a, inv_a, bm, cm, h0, reset, em1, hs, dy, dhs, has_dhs, 
                     if has_dhs:
                         gn += dhs[b, t, n, d]
                     dc_acc += hn * dyv
-                    ysc[d] += cn * hn
+                    if gated:
+                        ysc[d] += cn * hn
                     e = em1[b, t, n, d]
                     ea = e + 1.0
                     k = e * inv_a[n, d]
@@ -134,8 +135,9 @@ def _scan_bwd(x, delta, a, inv_a, bm, cm, h0, reset, em1, hs, dy, dhs, has_dhs, 
                 dx[b, t, d] = gx[d] + gy[d] * d_skip[d]
                 dd_acc[d] += gy[d] * xv
                 ddelta[b, t, d] = gdt[d]
-                if gated:
-                    dgate[b, t, d] = dy[b, t, d] * (ysc[d] + d_skip[d] * xv)
+            if gated:
+                for d in range(nd):
+                    dgate[b, t, d] = dy[b, t, d] * (ysc[d] + d_skip[d] * x[b, t, d])
         for n in range(ns):
             for d in range(nd):
                 dh0[b, n, d] = g[n, d]
