@@ -11,11 +11,14 @@ This is the exact ZOH of the paper, not Mamba's Euler shortcut Bbar = delta * B.
 expm1(delta A) is evaluated by torch (SIMD); the forward and backward recursions are each one
 compiled loop over time without transcendental functions, parallel over the batch (numba
 `prange`, as many threads as torch), accumulating in float64.
+
+`ssm_numba` is a Mamba block's whole SSM in one such op (softplus of delta, scan, D skip, gate
+SiLU(z); the transcendental functions in torch). `selective_scan_torch` / `ssm_torch` are the same
+in plain torch ops, a chunked parallel scan: any device (a GPU), `torch.export`.
 """
 
 from __future__ import annotations
 
-import math
 import os
 
 import numba
