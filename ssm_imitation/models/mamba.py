@@ -297,19 +297,18 @@ class Mamba(Encoder):
         get = td._get_str if plain else td.get
         obs, is_init = get(OBSERVATION, None), get(IS_INIT, None)
         ssm, conv = get(MAMBA_SSM, None), get(MAMBA_CONV, None)
-        nd = td.batch_dims
+        nd = len(td.batch_size)
         if (args is None or obs is None or is_init is None or obs.shape[-1] != self.obs_dim or obs.device != _CPU
                 or (ssm is not None and ssm.shape[nd:] != self._ssm_shape)
                 or (conv is not None and conv.shape[nd:] != self._conv_shape)):
             return super().forward(td)  # another device, or a malformed input: its errors
-        shape, nb = td.batch_size, td.numel()
+        shape = td.batch_size
+        nb = shape.numel()
         dtype, np_dtype = args[0], args[1]
-        x = obs.reshape(nb, self.obs_dim)
-        x = (x if x.dtype == dtype else x.to(dtype)).contiguous().numpy()
-        reset = is_init.reshape(nb)
-        reset = (reset if reset.dtype == torch.bool else reset.to(torch.bool)).contiguous().numpy()
-        h_in = np.zeros((nb, *self._ssm_shape), np_dtype) if ssm is None else _state_array(ssm, nb, dtype)
-        c_in = np.zeros((nb, *self._conv_shape), np_dtype) if conv is None else _state_array(conv, nb, dtype)
+        x = _array(obs, (nb, self.obs_dim), dtype)
+        reset = _array(is_init, (nb,), torch.bool)
+        h_in = np.zeros((nb, *self._ssm_shape), np_dtype) if ssm is None else _array(ssm, (nb, *self._ssm_shape), dtype)
+        c_in = np.zeros((nb, *self._conv_shape), np_dtype) if conv is None else _array(conv, (nb, *self._conv_shape), dtype)
         act = np.empty((nb, self.act_dim), np_dtype)
         h_out, c_out = np.empty_like(h_in), np.empty_like(c_in)
         _fused_step(x, reset, h_in, c_in, *args[2:], act, h_out, c_out)
@@ -362,10 +361,13 @@ class Mamba(Encoder):
 _CPU = torch.device("cpu")
 
 
-def _state_array(value: torch.Tensor, nb: int, dtype: torch.dtype) -> np.ndarray:
-    """A state tensor [*batch, ...] as a C-contiguous numpy array [nb, ...] of `dtype`."""
-    value = value.reshape(nb, *value.shape[value.ndim - 3:])
-    return (value if value.dtype == dtype else value.to(dtype)).contiguous().numpy()
+def _array(value: torch.Tensor, shape: tuple, dtype: torch.dtype) -> np.ndarray:
+    """A CPU tensor as a C-contiguous numpy array of `shape` and `dtype` (a view where it can be)."""
+    if value.dtype != dtype:
+        value = value.to(dtype)
+    if value.requires_grad:
+        value = value.detach()
+    return np.ascontiguousarray(value.numpy().reshape(shape))
 
 
 @numba.njit(cache=True)
