@@ -35,7 +35,7 @@ from torchrl.modules import recurrent_mode
 
 from ssm_imitation.keys import ACTION, IS_INIT, MAMBA_CONV, MAMBA_SSM, NEXT, OBSERVATION
 from ssm_imitation.models.base import Encoder
-from ssm_imitation.models.selective_scan import _FASTMATH, _np, _phi, _use_torch_threads, ssm_numba, ssm_torch
+from ssm_imitation.models.selective_scan import _phi, ssm_numba, ssm_torch
 
 SCANS = ("auto", "numba", "torch")  # the `scan` choices, see Mamba._scan_fn
 A_GEOMETRIC_RATIO = 0.4  # default ratio between successive fixed A entries over the state axes
@@ -101,18 +101,14 @@ class MambaBlock(nn.Module):
         """The diagonal state matrix [d_inner, d_state] (negative; Abar = exp(delta A), delta per model step)."""
         return -torch.exp(self.A_log) if hasattr(self, "A_log") else self.A_fixed
 
-    def _conv(self, x, reset, conv0, fused: bool = False):
+    def _conv(self, x, reset, conv0):
         """Causal depthwise conv that sees no input from before a reset, then SiLU; also the next conv state.
 
         x [B, T, C], conv0 [B, C, K-1] -> SiLU(conv output) [B, T, C] and the last K-1 inputs after
-        each step [B, T, C, K-1]. `fused`: the conv as one numba op (`_CausalConv`); otherwise K
-        shifted multiply-adds in torch (faster than conv1d at these sizes; any device, torch.export).
+        each step [B, T, C, K-1]. Written as K shifted multiply-adds (faster than conv1d at these sizes).
         """
         nb, nt, _ = x.shape
         k = self.d_conv
-        w = self.conv1d.weight[:, 0, :]  # [C, K]
-        if fused:
-            y = F.silu(_CausalConv.apply(x, w, self.conv1d.bias, conv0, reset))
         conv0 = conv0 * (~reset[:, 0]).to(x.dtype)[:, None, None]
         ext = torch.cat([conv0.transpose(1, 2), x], dim=1)  # [B, K-1+T, C]
         taps = [ext[:, j:j + nt] for j in range(k)]  # tap j holds the input of step t-K+1+j
@@ -123,8 +119,7 @@ class MambaBlock(nn.Module):
             state = torch.stack(taps[1:], dim=-1)
         else:
             state = ext.unfold(1, k, 1)[..., 1:]  # a view
-        if fused:
-            return y, state
+        w = self.conv1d.weight[:, 0, :]  # [C, K]
         y = self.conv1d.bias + taps[0] * w[:, 0]
         for j in range(1, k):
             y = y + taps[j] * w[:, j]
@@ -136,98 +131,10 @@ class MambaBlock(nn.Module):
         ops (`ssm_torch`: any device, torch.export)."""
         xz = self.in_proj(u)
         x, z = (xz.chunk(2, dim=-1) if self.gmlp else (xz, None))
-        x, conv_next = self._conv(x, reset, conv0, fused=ssm is ssm_numba)
+        x, conv_next = self._conv(x, reset, conv0)
         dt, b, c = self.x_proj(x).split([self.dt_rank, self.d_state, self.d_state], dim=-1)
         y, hs = ssm(x, self.dt_proj(dt), self.A, b, c, h0, reset, self.D, z)
         return u + self.out_proj(y), hs, conv_next
-
-
-class _CausalConv(torch.autograd.Function):
-    """The causal depthwise conv of `MambaBlock._conv` (inputs before the last reset hidden) as one
-    numba loop forward and one backward: x [B, T, C], w [C, K], bias [C], conv0 [B, C, K-1] (the
-    inputs before t = 0), reset [B, T] -> [B, T, C]."""
-
-    @staticmethod
-    def forward(ctx, x, w, bias, conv0, reset):
-        _use_torch_threads()
-        wt, c0t = w.detach().T.contiguous(), conv0.detach().transpose(1, 2).contiguous()  # channels last
-        y = torch.empty_like(x)
-        _conv_fwd(_np(x), _np(wt), _np(bias), _np(c0t), _np(reset), y.numpy())
-        ctx.save_for_backward(x, wt, c0t, reset)
-        return y
-
-    @staticmethod
-    def backward(ctx, dy):
-        _use_torch_threads()
-        x, wt, c0t, reset = ctx.saved_tensors
-        dx, dc0t = torch.empty_like(x), torch.empty_like(c0t)
-        dwt_b = x.new_empty(x.shape[0], *wt.shape)
-        _conv_bwd(_np(x), _np(wt), _np(c0t), _np(reset), _np(dy), dx.numpy(), dc0t.numpy(), dwt_b.numpy())
-        return dx, dwt_b.sum(0).T, dy.sum((0, 1)), dc0t.transpose(1, 2), None
-
-
-@numba.njit(parallel=True, cache=True, fastmath=_FASTMATH)
-def _conv_fwd(x, wt, bias, c0t, reset, y):
-    """wt [K, C], c0t [B, K-1, C]: channels last, so the inner loops run over contiguous channels."""
-    nb, nt, nc = x.shape
-    k = wt.shape[0]
-    for b in numba.prange(nb):
-        acc = np.empty(nc)
-        seg = -k  # the last reset at or before t: inputs before it are hidden
-        for t in range(nt):
-            if reset[b, t]:
-                seg = t
-            for c in range(nc):
-                acc[c] = bias[c]
-            for j in range(k):
-                s = t - k + 1 + j
-                if s < seg:
-                    continue
-                if s >= 0:
-                    for c in range(nc):
-                        acc[c] += wt[j, c] * x[b, s, c]
-                else:
-                    for c in range(nc):
-                        acc[c] += wt[j, c] * c0t[b, k - 1 + s, c]
-            for c in range(nc):
-                y[b, t, c] = acc[c]
-
-
-@numba.njit(parallel=True, cache=True, fastmath=_FASTMATH)
-def _conv_bwd(x, wt, c0t, reset, dy, dx, dc0t, dwt_b):
-    nb, nt, nc = x.shape
-    k = wt.shape[0]
-    for b in numba.prange(nb):
-        gx = np.zeros((nt, nc))
-        g0 = np.zeros((max(k - 1, 1), nc))
-        gw = np.zeros((k, nc))
-        seg = -k
-        for t in range(nt):
-            if reset[b, t]:
-                seg = t
-            for j in range(k):
-                s = t - k + 1 + j
-                if s < seg:
-                    continue
-                if s >= 0:
-                    for c in range(nc):
-                        g = dy[b, t, c]
-                        gx[s, c] += wt[j, c] * g
-                        gw[j, c] += g * x[b, s, c]
-                else:
-                    for c in range(nc):
-                        g = dy[b, t, c]
-                        g0[k - 1 + s, c] += wt[j, c] * g
-                        gw[j, c] += g * c0t[b, k - 1 + s, c]
-        for t in range(nt):
-            for c in range(nc):
-                dx[b, t, c] = gx[t, c]
-        for m in range(k - 1):
-            for c in range(nc):
-                dc0t[b, m, c] = g0[m, c]
-        for j in range(k):
-            for c in range(nc):
-                dwt_b[b, j, c] = gw[j, c]
 
 
 class Mamba(Encoder):
