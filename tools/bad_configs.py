@@ -66,6 +66,8 @@ BAD_PAIRS: list[tuple[tuple[str, ...], str]] = [
     (("+model=transformer", "model.n_heads=3"), "model.n_heads"),
     (("+model=transformer", "task.control_period=0"), "task.control_period"),
     (("+model=lstm", "a_init=fixed_0.5"), "a_init"),
+    (("train.device=gpu",), "train.device"),
+    (("model.scan=cuda",), "model.scan"),
 ]
 
 
