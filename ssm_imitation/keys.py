@@ -41,7 +41,8 @@ LPF_STATE = "recurrent_state_lpf"  # [16] low-pass filtered action of the previo
 
 
 # Why a trial failed (the task envs detect them, the closed-loop evaluation tallies them), in this order.
-FAILURE_KINDS = ("dropped", "tipped", "outside", "not_released", "timeout", "saturation")
+LINK_LOST = "link_lost"  # evaluate.link=udp: evaluate.link_max_misses consecutive late replies stopped the trial
+FAILURE_KINDS = ("dropped", "tipped", "outside", "not_released", "timeout", "saturation", LINK_LOST)
 
 
 def signal_key(side: str, signal: str) -> tuple[str, str]:

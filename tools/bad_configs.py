@@ -66,6 +66,16 @@ BAD_PAIRS: list[tuple[tuple[str, ...], str]] = [
     (("+model=transformer", "model.n_heads=3"), "model.n_heads"),
     (("+model=transformer", "task.control_period=0"), "task.control_period"),
     (("+model=lstm", "a_init=fixed_0.5"), "a_init"),
+    # the control-PC link
+    (("evaluate.link=tcp",), "evaluate.link"),
+    (("evaluate.link=udp", "evaluate.link_deadline=0"), "evaluate.link_deadline"),
+    (("evaluate.link=udp", "evaluate.link_deadline=1.5"), "evaluate.link_deadline"),
+    (("evaluate.link=udp", "evaluate.link_max_misses=0"), "evaluate.link_max_misses"),
+    (("evaluate.link=udp", "evaluate.link_address=localhost"), "evaluate.link_address"),
+    (("evaluate.link=udp", "evaluate.link_address=127.0.0.1:70000"), "evaluate.link_address"),
+    (("evaluate.link=udp", "evaluate.link_address=127.0.0.1:5555"), "evaluate.link_key_file"),
+    (("evaluate.link=udp", "evaluate.batch=4"), "evaluate.batch"),
+    (("evaluate.link_address=127.0.0.1:5555",), "evaluate.link_address"),
 ]
 
 

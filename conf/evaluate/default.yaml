@@ -13,3 +13,12 @@ hf_cutoff_hz: 2.0      # smoothness: arm-joint motion above this frequency (Hz, 
                        # a faster evaluate.control_period (8 Hz at 25 ms, whose Nyquist is 20 Hz).
 video: false           # also write an MP4 of the first trial, one frame per control period (offscreen, MUJOCO_GL=egl)
 video_camera: sideview # robosuite camera of the video (frontview, agentview, sideview, birdview)
+# --- the control-PC link (evaluate/link.py): the evaluation plays the control PC
+link: inprocess        # inprocess: the policy runs in this process; udp: every control period the follower's observation
+                       # goes to a served policy (ssm_imitation.policy.link) and its reply is the reference
+link_address: null     # with link=udp: "host:port" of a running `python -m ssm_imitation.serve`; null = the evaluation
+                       # serves the policy itself, in a thread, on a free loopback port
+link_key_file: null    # the link's key file (python -m ssm_imitation.serve --make-key FILE); null with link_address
+                       # null = a fresh random key held in memory
+link_deadline: 0.5     # share of the control period a reply may take; a later reply holds the last reference
+link_max_misses: 3     # this many consecutive late replies stop the trial: hold position, failure kind link_lost

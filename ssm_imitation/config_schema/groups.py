@@ -238,6 +238,18 @@ class Evaluate(Group):
     hf_cutoff_hz: Positive
     video: bool
     video_camera: Literal[CAMERAS]
+    link: Literal["inprocess", "udp"]  # where the policy runs: in this process, or behind the UDP link
+    link_address: Annotated[str, AfterValidator(host_port)] | None  # "host:port" of a running server; null = serve in a thread
+    link_key_file: Name | None  # the link's key file; null with a thread server = a fresh key in memory
+    link_deadline: Annotated[float, Field(gt=0, le=1)]  # share of the control period a reply may take
+    link_max_misses: Count  # consecutive late replies that stop a trial (failure kind link_lost)
+
+
+def host_port(v: str) -> str:
+    host, sep, port = v.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 1 <= int(port) <= 65535:
+        raise ValueError("must be 'host:port' with a port 1-65535")
+    return v
 
 
 class Run(Group):
@@ -445,6 +457,20 @@ def _demos_for_the_stages(c: dict, choices: dict):
     if "evaluate_offline" in c["stages"] and n - n_train < 1:
         yield Problem("collect.n_train", n_train, f"must be less than collect.n_demos ({n}) to leave a test demo "
                                                    "for evaluate_offline")
+
+
+@rule("evaluate")
+def _link_options(c: dict, choices: dict):
+    ev = c["evaluate"]
+    if ev["link"] == "udp":
+        if ev["batch"] != 1:
+            yield Problem("evaluate.batch", ev["batch"], "must be 1 with evaluate.link=udp (one session at a time)")
+        if ev["link_address"] is not None and ev["link_key_file"] is None:
+            yield Problem("evaluate.link_key_file", None, "must name the server's key file with evaluate.link_address")
+    else:
+        for k in ("link_address", "link_key_file"):
+            if ev[k] is not None:
+                yield Problem(f"evaluate.{k}", ev[k], "sets the UDP link: it needs evaluate.link=udp")
 
 
 @rule("evaluate", "task")

@@ -8,12 +8,17 @@ runs a 100 ms model "4x speed"). Trials run through the TorchRL wrapper with `en
 `evaluate.batch` > 1 runs that many trials side by side in a `SerialEnv` (one trial per sub-env,
 each with its own state; a finished sub-env is no longer stepped).
 
+With `evaluate.link=udp` the policy is served over the control-PC link and the evaluation plays
+the control PC (`ssm_imitation.evaluate.link`): deadlines, held references, trials stopped by a lost
+link (failure kind "link_lost"), and the round trip and misses of each trial in the records.
+
 Trial seeds come from `seeding.derive_seed(seed, "evaluate_online", task, trial)`, a stream
 distinct from the collection's; they are checked against the demonstration seeds.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import time
@@ -40,8 +45,10 @@ from ssm_imitation.evaluate.online_report import (
 )
 from ssm_imitation.envs.detect import PHASES
 from ssm_imitation.evaluate.envelope import Envelope, channel_names
+from ssm_imitation.evaluate.link import LINK_LOST, LinkPolicy, link_key, local_server, parse_address, rollout
 from ssm_imitation.keys import ACTION, DONE, FOLLOWER, LEADER, N_AXES, NEXT, OBJECTS, OBSERVATION, POS
 from ssm_imitation.policy import execution_period, make_policy, policy_primers
+from ssm_imitation.policy.link import PolicyClient, latency_stats
 from ssm_imitation.seeding import derive_seed
 
 log = logging.getLogger(__name__)
@@ -100,6 +107,7 @@ class Trial:
     phase_times: dict  # phase -> first time (s)
     contacts: list  # contact events [(t s, kind)]: "gripper", "fixture_side" (a wall or rim), "fixture_floor"
     scene: dict | None  # the trial's scene draw (envs.scene.Scene)
+    link: dict | None = None  # through the link: LinkPolicy.trial_stats() (round trips ms, misses, stopped)
 
 
 def run_trials(env, subs: Sequence, policy: TensorDictModuleBase, seeds: list[int], first_index: int = 0,
@@ -108,7 +116,8 @@ def run_trials(env, subs: Sequence, policy: TensorDictModuleBase, seeds: list[in
     (len(seeds) = len(subs)); each trial lasts at most the task env's horizon.
 
     A finished sub-env is no longer stepped (TorchRL partial steps) and each trial's data ends at
-    its first done. `frames`, if given, receives the first trial's frame after every control
+    its first done. With a `LinkPolicy` (one env) a trial also ends where the link stopped it
+    (failure kind "link_lost"). `frames`, if given, receives the first trial's frame after every control
     period from robosuite camera `camera` (the env needs `render`).
     """
     if len(seeds) != len(subs):
@@ -117,8 +126,13 @@ def run_trials(env, subs: Sequence, policy: TensorDictModuleBase, seeds: list[in
         sub.set_seed(int(s))  # the next reset places the objects from this seed
     callback = None if frames is None else (lambda *_: frames.append(_frame(subs[0], camera)))
     max_steps = max(int(sub.horizon) for sub in subs)
+    link = isinstance(policy, LinkPolicy)
+    if link and env.batch_size:
+        raise ValueError("a trial through the link runs in one env (evaluate.batch=1)")
     with torch.no_grad():
-        if env.batch_size:
+        if link:
+            data = rollout(env, policy, max_steps, callback=callback)[None]
+        elif env.batch_size:
             data = env.rollout(max_steps, policy, callback=callback, break_when_all_done=True, break_when_any_done=False)
         else:
             data = env.rollout(max_steps, policy, callback=callback, break_when_any_done=True)[None]
@@ -135,18 +149,22 @@ def run_trials(env, subs: Sequence, policy: TensorDictModuleBase, seeds: list[in
         follower = d[NEXT, FOLLOWER, POS][:n].double().numpy()
         arm = follower[:, M.ARM]
         outcome = sub.outcome()
+        success, failure_kind = outcome.success, outcome.failure_kind
+        if link and policy.stopped:
+            success, failure_kind = (None if success is None else False), LINK_LOST
         history = sub.history
         nominal = sub.anchors()
         offsets = [float(np.linalg.norm(d[OBJECTS, name][0, :2].double().numpy() - nominal[name][:2])) * 1e3
                    for name in sub.object_poses() if name in nominal]
         trials.append(Trial(
             index=first_index + i, seed=int(s), reference=d[ACTION][:n].double().numpy(), follower=follower,
-            success=outcome.success, failure_kind=outcome.failure_kind, saturated=bool(sub.saturated),
+            success=success, failure_kind=failure_kind, saturated=bool(sub.saturated),
             at_joint_limit=bool(((arm < low + JOINT_LIMIT_MARGIN) | (arm > high - JOINT_LIMIT_MARGIN)).any()),
             placement_mm=max(offsets) if offsets else None, observation=d[OBSERVATION][:n].double().numpy(),
-            phase=history.phase_reached(bool(outcome.success)) if sub.object_poses() else None,
-            phase_times={**history.phase_times, **({PHASES[-1]: round(n * sub.control_period, 6)} if outcome.success else {})},
-            contacts=[list(c) for c in history.events], scene=None if sub.scene is None else sub.scene.as_dict()))
+            phase=history.phase_reached(bool(success)) if sub.object_poses() else None,
+            phase_times={**history.phase_times, **({PHASES[-1]: round(n * sub.control_period, 6)} if success else {})},
+            contacts=[list(c) for c in history.events], scene=None if sub.scene is None else sub.scene.as_dict(),
+            link=policy.trial_stats() if link else None))
     return trials
 
 
@@ -180,7 +198,11 @@ def trial_record(trial: Trial, dt: float, cutoff_hz: float, demos_pos: list[np.n
         "trajectory_rms": M.trajectory_error(trial.follower, demos_pos) if demos_pos else None,
         "cycles": updown.cycles(trial.follower) if updown is not None else None,
         "stops_after_two": updown.stops_after(trial.follower, dt, n_cycles) if updown is not None and long else None,
+        **{f"link_{k}": None if trial.link is None else trial.link[k] for k in LINK_FIELDS},
     }
+
+
+LINK_FIELDS = ("rtt_p50_ms", "rtt_p99_ms", "rtt_max_ms", "replies", "misses", "stopped")  # per trial, None in-process
 
 
 def phase_tally(phases: list[str | None]) -> dict[str, int]:
@@ -309,7 +331,8 @@ def evaluate_online(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cf
     n_cycles = task_cfg.stop_after_cycles
 
     policy = make_policy(encoder, ev.lpf_tau, period)
-    primers = policy_primers(policy)
+    udp = str(ev.link) == "udp"
+    primers = [] if udp else policy_primers(policy)  # through the link the state is the server's
     trials: list[Trial] = []
     frames: list | None = [] if ev.video else None
     run_s = 0.0
@@ -318,21 +341,41 @@ def evaluate_online(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cf
         return make_eval_env(task_cfg, bilateral_cfg, period, obs_signals, primers=primers, batch=n,
                              seed=first_seed, render=bool(ev.video))
 
-    env, subs = env_for(batch, seeds[0])
-    try:
-        with tqdm(total=len(seeds), desc=f"online {task_cfg.name}", unit="trial") as bar:
-            for start in range(0, len(seeds), batch):
-                chunk = seeds[start:start + batch]
-                if len(chunk) < batch:  # the last, smaller group gets its own env
-                    env.close()
-                    env, subs = env_for(len(chunk), chunk[0])
-                t0 = time.perf_counter()
-                trials += run_trials(env, subs, policy, chunk, first_index=start,
-                                     frames=frames if start == 0 else None, camera=str(ev.video_camera))
-                run_s += time.perf_counter() - t0
-                bar.update(len(chunk))
-    finally:
-        env.close()
+    with contextlib.ExitStack() as stack:
+        server, actor = None, policy
+        if udp:
+            if batch != 1:
+                raise ValueError(f"evaluate.batch must be 1 with evaluate.link=udp, got {batch}")
+            key = link_key(ev.link_key_file)
+            if ev.link_address is None:
+                server = stack.enter_context(local_server(policy, key))
+                address = server.address
+            else:
+                address = parse_address(ev.link_address)
+                if ev.lpf_tau is not None:
+                    log.warning("evaluate.lpf_tau is ignored with evaluate.link_address: the server's --lpf-tau applies")
+            client = PolicyClient(*address, key)
+            stack.callback(client.close)
+            actor = LinkPolicy(client, float(ev.link_deadline) * period, int(ev.link_max_misses),
+                               _pos_index(obs_signals))
+            log.info("online %s through the link at %s:%d (deadline %g ms)", task_cfg.name, *address,
+                     1e3 * actor.deadline_s)
+        env, subs = env_for(batch, seeds[0])
+        try:
+            with tqdm(total=len(seeds), desc=f"online {task_cfg.name}", unit="trial") as bar:
+                for start in range(0, len(seeds), batch):
+                    chunk = seeds[start:start + batch]
+                    if len(chunk) < batch:  # the last, smaller group gets its own env
+                        env.close()
+                        env, subs = env_for(len(chunk), chunk[0])
+                    t0 = time.perf_counter()
+                    trials += run_trials(env, subs, actor, chunk, first_index=start,
+                                         frames=frames if start == 0 else None, camera=str(ev.video_camera))
+                    run_s += time.perf_counter() - t0
+                    bar.update(len(chunk))
+        finally:
+            env.close()
+        link = _link_summary(trials, server, float(ev.link_deadline) * period) if udp else None
 
     envelope = _envelope(demos, obs_signals, period)
     model_share = policy.seconds / run_s
@@ -340,7 +383,8 @@ def evaluate_online(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cf
     records = [trial_record(t, period, cutoff, demos_pos, updown, n_cycles, envelope) for t in trials]
     summary = {"task": str(task_cfg.name), "label": label, "split": str(ev.split), "control_period": period,
                "lpf_tau": ev.lpf_tau, "reference": str(bilateral_cfg.policy_reference), **summarize(records, cutoff),
-               **baseline, "trial_wall_s": run_s / len(trials), "model_share": model_share, "stability": stability}
+               **baseline, "trial_wall_s": run_s / len(trials), "model_share": model_share, "stability": stability,
+               "link": link}
     out = Path(run_dir) / OUT_DIR
     write_records(out, records)
     atomic_write_json(out / "summary.json", summary)
@@ -357,6 +401,25 @@ def evaluate_online(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cf
             logger.log_video("online/trial", torch.from_numpy(np.stack(frames)).permute(0, 3, 1, 2)[None], step=0)
     log.info("online %s: %s/%d successes, results in %s", task_cfg.name, row["successes"], len(trials), out)
     return summary
+
+
+def _pos_index(obs_signals: Sequence[str]) -> slice | None:
+    """Where the follower angles are in the observation (None if it has none)."""
+    signals = list(obs_signals)
+    return slice(N_AXES * signals.index(POS), N_AXES * (signals.index(POS) + 1)) if POS in signals else None
+
+
+def _link_summary(trials: list[Trial], server, deadline_s: float) -> dict:
+    """The link over all trials: round trip p50 / p99 / max (ms) of every reply, misses, stopped
+    trials, and the counters of a server this process ran (None for one at evaluate.link_address)."""
+    rtt = [x for t in trials for x in t.link["rtt_s"]]
+    misses = [t.link["misses"] for t in trials]
+    return {"deadline_ms": 1e3 * deadline_s, **latency_stats(rtt), "replies": len(rtt), "misses": int(sum(misses)),
+            "misses_max_per_trial": int(max(misses)), "trials_with_misses": int(sum(m > 0 for m in misses)),
+            "stopped": int(sum(bool(t.link["stopped"]) for t in trials)),
+            "server": None if server is None else {"answered": server.answered, "retries": server.retries,
+                                                   "state_resets": server.state_resets,
+                                                   "rejected": dict(server.rejected)}}
 
 
 def _figure_traces(trials: list[Trial]) -> dict:

@@ -89,6 +89,13 @@ def details_table(summary: dict) -> str:
         median = "-" if summary["left_envelope_median_s"] is None else f"{summary['left_envelope_median_s']:.1f} s"
         rows.append(("trials that left the demonstrations' envelope (first signal)",
                      f"{summary['left_envelope']}/{summary['trials']} ({where}); median time {median}"))
+    if summary.get("link"):
+        ln = summary["link"]
+        rtt = "-" if ln["rtt_p50_ms"] is None else f"{ln['rtt_p50_ms']:.2f} / {ln['rtt_p99_ms']:.2f} / {ln['rtt_max_ms']:.2f}"
+        rows.append(("link round trip p50 / p99 / max (ms), all replies", rtt))
+        rows.append((f"link replies later than the deadline ({ln['deadline_ms']:.4g} ms)",
+                     f"{ln['misses']} (in {ln['trials_with_misses']} trials, at most {ln['misses_max_per_trial']} "
+                     f"in one); trials stopped: {ln['stopped']}"))
     for key, text in METRIC_LABELS.items():
         if summary.get(key) is not None:
             rows.append((text, _fmt(summary[key])))
