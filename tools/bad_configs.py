@@ -73,7 +73,7 @@ BAD_PAIRS: list[tuple[tuple[str, ...], str]] = [
     (("evaluate.link=udp", "evaluate.link_max_misses=0"), "evaluate.link_max_misses"),
     (("evaluate.link=udp", "evaluate.link_address=localhost"), "evaluate.link_address"),
     (("evaluate.link=udp", "evaluate.link_address=127.0.0.1:70000"), "evaluate.link_address"),
-    (("evaluate.link=udp", "evaluate.link_address=127.0.0.1:5555"), "evaluate.link_key_file"),
+    (("evaluate.link=udp", "evaluate.link_address=127.0.0.1:5555"), "evaluate.link_address"),
     (("evaluate.link=udp", "evaluate.batch=4"), "evaluate.batch"),
     (("evaluate.link_address=127.0.0.1:5555",), "evaluate.link_address"),
 ]

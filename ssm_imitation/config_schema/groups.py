@@ -466,11 +466,12 @@ def _link_options(c: dict, choices: dict):
         if ev["batch"] != 1:
             yield Problem("evaluate.batch", ev["batch"], "must be 1 with evaluate.link=udp (one session at a time)")
         if ev["link_address"] is not None and ev["link_key_file"] is None:
-            yield Problem("evaluate.link_key_file", None, "must name the server's key file with evaluate.link_address")
+            yield Problem("evaluate.link_address", ev["link_address"],
+                          "must come with evaluate.link_key_file (the server's key file)")
     else:
         for k in ("link_address", "link_key_file"):
             if ev[k] is not None:
-                yield Problem(f"evaluate.{k}", ev[k], "sets the UDP link: it needs evaluate.link=udp")
+                yield Problem(f"evaluate.{k}", ev[k], "must be null unless evaluate.link=udp")
 
 
 @rule("evaluate", "task")
