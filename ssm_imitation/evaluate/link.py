@@ -85,9 +85,10 @@ class LinkPolicy(TensorDictModuleBase):
 
 
 @contextlib.contextmanager
-def local_server(actor, key: bytes) -> Iterator[PolicyServer]:
-    """Serve `actor` (an executed policy) on a free loopback port in a daemon thread, for the block."""
-    server = PolicyServer(actor, key, "127.0.0.1", 0)
+def local_server(actor, key: bytes, envelope: tuple[np.ndarray, np.ndarray] | None = None) -> Iterator[PolicyServer]:
+    """Serve `actor` (an executed policy) on a free loopback port in a daemon thread, for the block;
+    `envelope` (low, high) as `PolicyServer`'s."""
+    server = PolicyServer(actor, key, "127.0.0.1", 0, envelope=envelope)
     thread = threading.Thread(target=server.serve, name="policy-server", daemon=True)
     thread.start()
     try:

@@ -48,7 +48,7 @@ from ssm_imitation.evaluate.envelope import Envelope, channel_names
 from ssm_imitation.evaluate.link import LINK_LOST, LinkPolicy, link_key, local_server, parse_address, rollout
 from ssm_imitation.keys import ACTION, DONE, FOLLOWER, LEADER, N_AXES, NEXT, OBJECTS, OBSERVATION, POS
 from ssm_imitation.policy import execution_period, make_policy, policy_primers
-from ssm_imitation.policy.link import PolicyClient, latency_stats
+from ssm_imitation.policy.link import PolicyClient, latency_stats, observation_envelope
 from ssm_imitation.seeding import derive_seed
 
 log = logging.getLogger(__name__)
@@ -348,7 +348,7 @@ def evaluate_online(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cf
                 raise ValueError(f"evaluate.batch must be 1 with evaluate.link=udp, got {batch}")
             key = link_key(ev.link_key_file)
             if ev.link_address is None:
-                server = stack.enter_context(local_server(policy, key))
+                server = stack.enter_context(local_server(policy, key, observation_envelope(obs_signals)))
                 address = server.address
             else:
                 address = parse_address(ev.link_address)
