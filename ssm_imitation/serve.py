@@ -33,6 +33,7 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+import signal
 import sys
 from pathlib import Path
 
@@ -143,7 +144,8 @@ class _Parser(argparse.ArgumentParser):
 def main(argv: list[str] | None = None) -> None:
     """The command line. Bad arguments (also a missing run folder, an address that cannot be bound, an
     unusable key file): one line and exit code 2; a run folder that cannot be served: one line and
-    exit code 1; Ctrl-C while loading: exit code 130, while serving: a clean stop (exit code 0)."""
+    exit code 1; Ctrl-C while loading: exit code 130, while serving (SIGINT or SIGTERM): a clean stop
+    with the summary (exit code 0)."""
     p = _Parser(prog="python -m ssm_imitation.serve", description=__doc__.split("\n")[0])
     p.add_argument("run", nargs="?", help="run folder (or its model.safetensors)")
     p.add_argument("--make-key", metavar="KEY_FILE", default=None,
@@ -205,6 +207,8 @@ def main(argv: list[str] | None = None) -> None:
         p.error(str(e))
     except ValueError as e:  # CheckpointError is a ValueError
         raise SystemExit(f"error: {e}") from None
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # Ctrl-C, also where the parent ignored it (a background job)
+    signal.signal(signal.SIGTERM, lambda signum, frame: server.stop())  # kill PID: the same clean stop
     try:
         print(f"serving {args.run} on {server.address[0]}:{server.address[1]}"
               f"{' (insecure: unsigned)' if key is None else ''}", flush=True)

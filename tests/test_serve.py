@@ -398,11 +398,13 @@ def test_cli_missing_run_folder_is_one_line_with_exit_code_2(tmp_path, capsys):
     assert e.value.code == 2 and err == f"error: run folder {tmp_path / 'missing'} does not exist (see --help)\n"
 
 
-def test_cli_stops_cleanly_on_ctrl_c(run):
+def test_cli_stops_cleanly_on_ctrl_c_also_as_a_background_job(run):
+    """Started with SIGINT ignored (as `cmd &` in a script starts it), Ctrl-C still stops it cleanly."""
     import signal
 
     proc = subprocess.Popen([sys.executable, "-m", "ssm_imitation.serve", str(run), "--insecure"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     try:
         assert proc.stdout.readline().startswith(f"serving {run} on 127.0.0.1:")
         proc.send_signal(signal.SIGINT)

@@ -63,16 +63,28 @@ class Server:
 
     def __init__(self, run: Path, key_file: Path):
         env = {**os.environ, "PYTHONPATH": str(ROOT)}
+        self.err = tempfile.TemporaryFile(mode="w+")  # a file, not a pipe: the server never blocks on its log
         self.proc = subprocess.Popen([sys.executable, "-m", "ssm_imitation.serve", str(run), "--key-file", str(key_file)],
-                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+                                     stdout=subprocess.PIPE, stderr=self.err, text=True, env=env)
         line = self.proc.stdout.readline()
         if not line.startswith("serving "):
-            raise RuntimeError(f"the server did not start: {line}{self.proc.stderr.read()}")
+            raise RuntimeError(f"the server did not start: {line}{self._log()}")
         self.port = int(line.rsplit(":", 1)[1])
 
+    def _log(self) -> str:
+        self.err.seek(0)
+        return self.err.read()
+
     def stop(self) -> str:
-        self.proc.send_signal(2)  # SIGINT: a clean stop and the summary
-        _, err = self.proc.communicate(timeout=60)
+        """SIGTERM (a clean stop and the summary); killed if it has not exited 60 s later."""
+        self.proc.terminate()
+        try:
+            self.proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+            print("  (the server had not exited 60 s after SIGTERM: killed)")
+        err = self._log()
         return next((ln for ln in err.splitlines()[::-1] if "answered" in ln), err[-500:])
 
 
@@ -150,7 +162,10 @@ def trials(run: Path, key_file: Path, n: int) -> None:
     from ssm_imitation import load_policy
     from ssm_imitation.evaluate.online import evaluate_online
 
+    from ssm_imitation.config import compose
+
     cfg = OmegaConf.load(run / "config.yaml")
+    cfg.evaluate = OmegaConf.merge(compose(["+model=lstm"]).evaluate, cfg.evaluate)  # keys newer than the run
     cfg.evaluate.trials = n
     encoder = load_policy(run)
     obs_signals = list(cfg.collect.obs_signals)
