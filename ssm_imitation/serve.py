@@ -3,7 +3,7 @@
     python -m ssm_imitation.serve --make-key KEY_FILE                 (a new key, mode 0600)
     python -m ssm_imitation.serve RUN_FOLDER (--key-file KEY_FILE | --insecure) [--host 127.0.0.1] [--port 0]
                                   [--lpf-tau S [--period S]] [--max-requests N] [--idle-timeout S]
-                                  [--session-timeout S]
+                                  [--session-timeout S] [--threads 1]
     python -m ssm_imitation.serve RUN_FOLDER --export OUT.pt2 [--batch B]    (console script: ssm-imitation-serve)
 
 In the paper the control PC (2 ms bilateral loop) and the learning server exchange data over UDP
@@ -164,6 +164,8 @@ def main(argv: list[str] | None = None) -> None:
                    help="stop after S s without a datagram")
     p.add_argument("--session-timeout", type=lambda t: _number(float, 0, t), default=SESSION_TIMEOUT_S,
                    help="another sender may take over a session silent this long (s)")
+    p.add_argument("--threads", type=lambda t: _number(int, 0, t), default=1,
+                   help="torch intra-op threads of the policy (default 1: a batch-1 step gains nothing from more)")
     p.add_argument("--export", metavar="OUT.pt2", default=None,
                    help="do not serve: write the policy's step as a torch.export program (and OUT.json)")
     p.add_argument("--batch", type=lambda t: _number(int, 0, t), default=1,
@@ -197,6 +199,7 @@ def main(argv: list[str] | None = None) -> None:
     except LinkError as e:
         p.error(str(e))
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
+    torch.set_num_threads(args.threads)
     try:
         server = make_server(args.run, key, args.host, args.port, args.lpf_tau, args.period,
                              session_timeout_s=args.session_timeout)

@@ -2,7 +2,7 @@
 closed-loop success through the link against in process.
 
     python tools/bench_link.py RUN_FOLDER [RUN_FOLDER ...] [--trials 20] [--requests 1000] [--period 0.025]
-                               [--only checks|trials]
+                               [--control-period S] [--only checks|trials]
 
 For each run folder (its `config.yaml` gives task, bilateral and evaluate settings):
 
@@ -158,7 +158,7 @@ def link_checks(run: Path, key_file: Path, requests: int, period: float) -> None
     print(f"  forged datagrams answered: {answered - good} (answered {answered}, good requests {good})")
 
 
-def trials(run: Path, key_file: Path, n: int) -> None:
+def trials(run: Path, key_file: Path, n: int, control_period: float | None = None) -> None:
     from ssm_imitation import load_policy
     from ssm_imitation.evaluate.online import evaluate_online
 
@@ -167,6 +167,8 @@ def trials(run: Path, key_file: Path, n: int) -> None:
     cfg = OmegaConf.load(run / "config.yaml")
     cfg.evaluate = OmegaConf.merge(compose(["+model=lstm"]).evaluate, cfg.evaluate)  # keys newer than the run
     cfg.evaluate.trials = n
+    if control_period is not None:
+        cfg.evaluate.control_period = control_period
     encoder = load_policy(run)
     obs_signals = list(cfg.collect.obs_signals)
     with tempfile.TemporaryDirectory() as tmp:
@@ -211,6 +213,7 @@ def main() -> None:
     p.add_argument("--trials", type=int, default=20)
     p.add_argument("--requests", type=int, default=1000)
     p.add_argument("--period", type=float, default=0.025)
+    p.add_argument("--control-period", type=float, default=None, help="evaluate.control_period of the trials (s)")
     p.add_argument("--only", choices=("checks", "trials"), default=None, help="run only steps 1-3, or only step 4")
     args = p.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
@@ -220,7 +223,7 @@ def main() -> None:
             if i == 0 and args.only != "trials":
                 link_checks(run, key_file, args.requests, args.period)
             if args.only != "checks":
-                trials(run, key_file, args.trials)
+                trials(run, key_file, args.trials, args.control_period)
 
 
 if __name__ == "__main__":
