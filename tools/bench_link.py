@@ -6,6 +6,7 @@ closed-loop success through the link against in process.
 
 For each run folder (its `config.yaml` gives task, bilateral and evaluate settings):
 
+0. the round trip of a bare Python UDP echo process paced the same (the machine's scheduling floor);
 1. starts `python -m ssm_imitation.serve RUN --key-file KEY` (a separate process, as a control PC
    would meet it) and sends `--requests` signed requests paced at `--period` s: round trip p50 /
    p99 / max (ms);
@@ -122,9 +123,40 @@ def fmt(stats: dict) -> str:
     return f"p50 {stats['rtt_p50_ms']:.2f} ms, p99 {stats['rtt_p99_ms']:.2f} ms, max {stats['rtt_max_ms']:.2f} ms"
 
 
+ECHO = ("import socket\ns = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)\ns.bind(('127.0.0.1', 0))\n"
+        "print(s.getsockname()[1], flush=True)\nwhile True:\n    d, a = s.recvfrom(256)\n    s.sendto(d, a)\n")
+
+
+def echo_floor(requests: int, period: float) -> dict:
+    """Round trip of a bare Python UDP echo process (no policy, no checks), paced the same: the
+    machine's floor, what scheduling alone costs."""
+    import socket
+
+    proc = subprocess.Popen([sys.executable, "-c", ECHO], stdout=subprocess.PIPE, text=True)
+    try:
+        port = int(proc.stdout.readline())
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.settimeout(1.0)
+        rtt, t_next = [], time.monotonic()
+        for _ in range(requests):
+            t0 = time.monotonic()
+            sock.sendto(bytes(116), ("127.0.0.1", port))
+            sock.recv(256)
+            rtt.append(time.monotonic() - t0)
+            t_next += period
+            time.sleep(max(0.0, t_next - time.monotonic()))
+        sock.close()
+    finally:
+        proc.kill()
+        proc.wait()
+    return latency_stats(rtt)
+
+
 def link_checks(run: Path, key_file: Path, requests: int, period: float) -> None:
     key = read_key_file(key_file)
     obs = observations(requests)
+    print(f"  bare UDP echo process (the machine's floor), {requests} at {period * 1e3:g} ms: "
+          f"{fmt(echo_floor(requests, period))}")
     server = Server(run, key_file)
     client = PolicyClient("127.0.0.1", server.port, key, timeout_s=1.0)
     try:

@@ -27,6 +27,7 @@ import hashlib
 import hmac
 import ipaddress
 import logging
+import math
 import os
 import secrets
 import socket
@@ -201,7 +202,7 @@ class PolicyServer:
         if key is not None and len(key) != KEY_BYTES:
             raise LinkError(f"the key must be {KEY_BYTES} bytes, got {len(key)}")
         self.actor, self.key = actor, key
-        self.envelope = None if envelope is None else tuple(torch.as_tensor(b, dtype=torch.float32) for b in envelope)
+        self.envelope = None if envelope is None else tuple(np.asarray(b, dtype=np.float32) for b in envelope)
         self.session_timeout_s = float(session_timeout_s)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
@@ -266,18 +267,18 @@ class PolicyServer:
         elif start:
             return self._reject("session", sender, f"episode start inside session {session:016x}: "
                                                    "a new episode needs a new session id")
-        obs = torch.tensor(values, dtype=torch.float32)
-        if not torch.isfinite(obs).all():
-            bad = (~torch.isfinite(obs)).nonzero().flatten().tolist()
+        obs = np.array(values, dtype=np.float32)
+        if not np.isfinite(obs).all():
+            bad = np.flatnonzero(~np.isfinite(obs)).tolist()
             return self._reject("non_finite", sender, f"seq {seq}: observation values {bad} are NaN or inf")
         if self.envelope is not None:
             low, high = self.envelope
             out = (obs < low) | (obs > high)
             if out.any():
-                i = int(out.nonzero()[0, 0])
+                i = int(np.flatnonzero(out)[0])
                 return self._reject("envelope", sender, f"seq {seq}: observation value {i} is {float(obs[i]):.4g}, "
                                                         f"outside [{float(low[i]):.4g}, {float(high[i]):.4g}]")
-        action, reset = self._step(obs, start or new)
+        action, reset = self._step(torch.from_numpy(obs), start or new)
         if action is None:
             return self._reject("non_finite_output", sender, f"seq {seq}: the policy's output is not finite, "
                                                              "even from a fresh state; the next request starts afresh")
@@ -312,9 +313,9 @@ class PolicyServer:
         with torch.no_grad():
             out = self.actor(td)
         state, action = out.get(NEXT), out.get(ACTION)
-        if not bool(torch.isfinite(action).all()) or not all(
-                bool(torch.isfinite(v).all()) for v in state.values(include_nested=True, leaves_only=True)
-                if v.is_floating_point()):
+        # one sum per tensor: NaN or inf anywhere (or a sum that overflows) makes it non-finite
+        if not all(math.isfinite(float(v.sum())) for v in (action, *state.values(include_nested=True, leaves_only=True))
+                   if v.is_floating_point()):
             return None
         self.state = state.clone()
         return action.tolist()
