@@ -3,6 +3,7 @@ process, late replies hold the last reference, and a lost link stops the trial (
 
 from __future__ import annotations
 
+import functools
 import json
 import socket
 import time
@@ -17,7 +18,8 @@ from tensordict.nn import TensorDictModuleBase
 from ssm_imitation.config import compose
 from ssm_imitation.evaluate.link import LinkPolicy, local_server
 from ssm_imitation.evaluate.online import evaluate_online
-from ssm_imitation.keys import ACTION, IS_INIT, LINK_LOST, OBSERVATION
+from ssm_imitation.envs.factory import make_policy_env
+from ssm_imitation.keys import ACTION, FOLLOWER, IS_INIT, LINK_LOST, OBSERVATION, POS
 from ssm_imitation.policy import make_policy
 from ssm_imitation.policy.link import PolicyClient, make_key_file
 
@@ -29,11 +31,23 @@ def _cfg(*over: str):
                     "evaluate.trials=2", *over])
 
 
+@functools.cache
+def _home() -> torch.Tensor:
+    """The follower's angles right after a reset (rad), then zero torques: a command that holds still."""
+    cfg = _cfg()
+    env = make_policy_env(cfg.task, cfg.bilateral, 0.1, cfg.collect.obs_signals)
+    try:
+        q0 = env.reset()[FOLLOWER, POS]
+    finally:
+        env.close()
+    return torch.cat([q0, torch.zeros_like(q0)])
+
+
 def _encoder(cfg):
+    """An untrained LSTM whose commands wander around the home pose (inside the robot's envelope)."""
     torch.manual_seed(0)
     encoder = instantiate(cfg.model)
-    g = torch.Generator().manual_seed(1)  # a normalisation that makes the untrained policy move the arm
-    encoder.set_normalization(torch.zeros(16), torch.ones(16), 0.3 * torch.randn(16, generator=g), torch.full((16,), 0.2))
+    encoder.set_normalization(torch.zeros(16), torch.ones(16), _home(), torch.full((16,), 0.05))
     return encoder.eval()
 
 
@@ -98,13 +112,14 @@ def test_a_late_reply_holds_the_last_reference_and_n_misses_stop_the_trial():
     cfg = _cfg()
     actor = make_policy(_encoder(cfg))
     obs = _observations(8)
+    deadline = 0.2  # s; a slow step takes 1.5 x as long: late for its own deadline, done before the next one's
     with local_server(actor, KEY) as server:  # the reference: every reply in time
         client = PolicyClient(*server.address, KEY)
-        on_time = _drive(LinkPolicy(client, 0.05, 3), obs)
-    slow = Slow(make_policy(_encoder(cfg)), {2, 5, 6, 7}, 0.08)
+        on_time = _drive(LinkPolicy(client, deadline, 3), obs)
+    slow = Slow(make_policy(_encoder(cfg)), {2, 5, 6, 7}, 1.5 * deadline)
     with local_server(slow, KEY) as server:
         client = PolicyClient(*server.address, KEY)
-        link = LinkPolicy(client, 0.05, 3)
+        link = LinkPolicy(client, deadline, 3)
         got = _drive(link, obs)
         assert len(got) == 8 and link.stopped and link.misses == 4
         np.testing.assert_array_equal(got[2], got[1])  # step 2 late: the last reference held
