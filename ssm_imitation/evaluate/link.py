@@ -89,7 +89,13 @@ def local_server(actor, key: bytes, envelope: tuple[np.ndarray, np.ndarray] | No
     """Serve `actor` (an executed policy) on a free loopback port in a daemon thread, for the block;
     `envelope` (low, high) as `PolicyServer`'s."""
     server = PolicyServer(actor, key, "127.0.0.1", 0, envelope=envelope)
-    thread = threading.Thread(target=server.serve, name="policy-server", daemon=True)
+    threads = torch.get_num_threads()  # intra-op threads are per thread: the served steps compute as this thread's
+
+    def serve():
+        torch.set_num_threads(threads)
+        server.serve()
+
+    thread = threading.Thread(target=serve, name="policy-server", daemon=True)
     thread.start()
     try:
         yield server
