@@ -229,6 +229,14 @@ class Train(Group):
     robust: Robust
 
 
+def host_port(v: str) -> str:
+    """A UDP address "host:port" (evaluate.link_address)."""
+    host, sep, port = v.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 1 <= int(port) <= 65535:
+        raise ValueError("must be 'host:port' with a port 1-65535")
+    return v
+
+
 class Evaluate(Group):
     trials: Count
     split: Literal["test", "validation"]  # trial seed stream
@@ -243,13 +251,6 @@ class Evaluate(Group):
     link_key_file: Name | None  # the link's key file; null with a thread server = a fresh key in memory
     link_deadline: Annotated[float, Field(gt=0, le=1)]  # share of the control period a reply may take
     link_max_misses: Count  # consecutive late replies that stop a trial (failure kind link_lost)
-
-
-def host_port(v: str) -> str:
-    host, sep, port = v.rpartition(":")
-    if not sep or not host or not port.isdigit() or not 1 <= int(port) <= 65535:
-        raise ValueError("must be 'host:port' with a port 1-65535")
-    return v
 
 
 class Run(Group):

@@ -331,7 +331,7 @@ def evaluate_online(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cf
     n_cycles = task_cfg.stop_after_cycles
 
     policy = make_policy(encoder, ev.lpf_tau, period)
-    udp = str(ev.link) == "udp"
+    udp = str(ev.get("link", "inprocess")) == "udp"  # (configs recorded before the link have no key)
     primers = [] if udp else policy_primers(policy)  # through the link the state is the server's
     trials: list[Trial] = []
     frames: list | None = [] if ev.video else None
