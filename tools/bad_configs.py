@@ -68,6 +68,16 @@ BAD_PAIRS: list[tuple[tuple[str, ...], str]] = [
     (("+model=lstm", "a_init=fixed_0.5"), "a_init"),
     (("train.device=gpu",), "train.device"),
     (("model.scan=cuda",), "model.scan"),
+    # the control-PC link
+    (("evaluate.link=tcp",), "evaluate.link"),
+    (("evaluate.link=udp", "evaluate.link_deadline=0"), "evaluate.link_deadline"),
+    (("evaluate.link=udp", "evaluate.link_deadline=1.5"), "evaluate.link_deadline"),
+    (("evaluate.link=udp", "evaluate.link_max_misses=0"), "evaluate.link_max_misses"),
+    (("evaluate.link=udp", "evaluate.link_address=localhost"), "evaluate.link_address"),
+    (("evaluate.link=udp", "evaluate.link_address=127.0.0.1:70000"), "evaluate.link_address"),
+    (("evaluate.link=udp", "evaluate.link_address=127.0.0.1:5555"), "evaluate.link_address"),
+    (("evaluate.link=udp", "evaluate.batch=4"), "evaluate.batch"),
+    (("evaluate.link_address=127.0.0.1:5555",), "evaluate.link_address"),
 ]
 
 
