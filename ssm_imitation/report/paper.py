@@ -400,7 +400,8 @@ def execution_effects(rep: Report, runs: list[StudyRun]) -> None:
         if one and four:
             (k1, n1, _), (k4, n4, _) = _pooled(one), _pooled(four)
             drop = k1 / n1 - k4 / n4
-            v = rep.verdict(f"4x speed: a minimal decrease, {TASK_TITLES[t]}", drop <= 0.2, f"{k1}/{n1} -> {k4}/{n4}")
+            v = (rep.verdict(f"4x speed: a minimal decrease, {TASK_TITLES[t]}", drop <= 0.2, f"{k1}/{n1} -> {k4}/{n4}")
+                 if k1 else "not testable: no success at 100 ms to lose")
             p = t2["rows"]["mamba_w20"]["successes"][j], t2["rows"]["mamba_w20_4x"]["successes"][j]
             lines.append(f"| Mamba at 4x speed (25 ms), {TASK_TITLES[t]} | {p[0]}/20 -> {p[1]}/20 | {k1}/{n1} -> {k4}/{n4} | "
                          "the rate falls by at most 0.20 | " + v + " |")
