@@ -77,7 +77,8 @@ def write_selection_report(sweep_dir: str | Path) -> Path:
         if not c["complete"]:
             lines.append("\n(some candidates lack a task: the study has not finished)")
         lines.append("")
-    effects = [r for r in runs if r.block.endswith("_effect") or (r.block in ENCODERS and _is_paper_width(r))]
+    effects = [r for r in runs if (r.block.endswith("_effect") or (r.block in ENCODERS and _is_paper_width(r)))
+               and (r.metrics.get("online") or {}).get("successes") is not None]
     if effects:
         lines += ["## Each robustness measure alone", "",
                   "At each encoder's paper width and dropout (robust=none and all from the grid above); validation "

@@ -1,6 +1,6 @@
 # @package _global_
 # Table II row: lstm, the configuration the selection protocol chose (+experiment=select; README,
-# "Closed-loop robustness"). The values are those of multirun/select's report.
+# "Closed-loop robustness"): dropout 0.25, robust=all.
 defaults:
   - /model: lstm
   - override /window: w20

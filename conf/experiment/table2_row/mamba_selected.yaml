@@ -1,6 +1,6 @@
 # @package _global_
 # Table II row: mamba, the configuration the selection protocol chose (+experiment=select; README,
-# "Closed-loop robustness"). The values are those of multirun/select's report.
+# "Closed-loop robustness"): model=mamba (the paper's without the output dropout), robust=none.
 defaults:
   - /model: mamba
   - override /window: w20

@@ -1,6 +1,10 @@
 # @package _global_
 # Table II row: transformer w20, the configuration the selection protocol chose (+experiment=select; README,
-# "Closed-loop robustness"). The values are those of multirun/select's report.
+# "Closed-loop robustness"): dropout 0, robust=none, with the paper's 0.3 s low-pass (as in the selection).
 defaults:
   - /model: transformer
   - override /window: w20
+model:
+  dropout: 0.0
+evaluate:
+  lpf_tau: 0.3
