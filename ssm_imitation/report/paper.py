@@ -46,6 +46,9 @@ TABLE2_LABELS = {**{k: v["label"] for k, v in PAPER["table2"]["rows"].items()},
                  "transformer_w20_selected": "Transformer (w=20), selected",
                  "replay_demo": "blind replay of a training demonstration",
                  "replay_mean": "blind replay of the mean demonstration"}
+# a selected row stands beside the paper's row of the same encoder (the paper's figure, its verdict)
+PAPER_ROW = {"mamba_selected": "mamba_w20", "transformer_full_selected": "transformer_full_lpf",
+             "transformer_w20_selected": "transformer_w20_lpf"}
 VERDICTS = ("agrees", "does not agree")
 
 
@@ -184,7 +187,7 @@ def table2(rep: Report, runs: list[StudyRun]) -> None:
                 continue
             k, n, (lo, hi) = _pooled(rs)
             per_seed = ", ".join(f"{r.metrics['online']['successes']}/{r.metrics['online']['trials']}" for r in rs)
-            paper = t2["rows"].get(row, {}).get("successes")
+            paper = t2["rows"].get(PAPER_ROW.get(row, row), {}).get("successes")
             verdict = "–"
             if paper is not None:
                 rate = paper[j] / t2["trials"]
@@ -215,7 +218,7 @@ def table2(rep: Report, runs: list[StudyRun]) -> None:
                 continue
             k, n, (lo, hi) = _pooled(rs)
             ax.errorbar(k / n, i, xerr=[[k / n - lo], [hi - k / n]], fmt="o", color="tab:blue", capsize=3)
-            paper = t2["rows"].get(row, {}).get("successes")
+            paper = t2["rows"].get(PAPER_ROW.get(row, row), {}).get("successes")
             if paper:
                 ax.plot(paper[j] / t2["trials"], i, "x", color="tab:red", ms=9)
         ax.set(yticks=range(len(rows)), yticklabels=[TABLE2_LABELS[r] for r in rows] if j == 0 else [], xlim=(-0.05, 1.05),
