@@ -100,7 +100,8 @@ def test_arguments_outside_the_encoders_schema_are_refused(tmp_path, weights, co
 
 def test_serve_refuses_a_foreign_checkpoint_in_one_line(tmp_path, victim, weights, config):
     save_checkpoint(tmp_path / MODEL_FILE, weights, {**config, "model": hostile_models(tmp_path, victim)["copyfile"]}, {})
-    out = subprocess.run([sys.executable, "-m", "ssm_imitation.serve", str(tmp_path)], capture_output=True, text=True,
+    out = subprocess.run([sys.executable, "-m", "ssm_imitation.serve", str(tmp_path), "--insecure"],
+                         capture_output=True, text=True,
                          timeout=120, env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert out.returncode == 1 and "Traceback" not in out.stderr, out.stderr
     assert "is refused, its model is not one the project builds" in out.stderr.splitlines()[-1]
@@ -124,7 +125,7 @@ def test_round_trip_and_checksum_of_weights_and_metadata(tmp_path, weights, conf
 
     edited = tmp_path / "edited.safetensors"  # other metadata with the old checksum
     cfg_edit = json.loads(meta["config"])
-    cfg_edit["model"]["dropout"] = 0.0
+    cfg_edit["model"]["dropout"] = 0.125  # a value no config has
     save_file(load_file(str(path)), str(edited), metadata={**meta, "config": json.dumps(cfg_edit)})
     with pytest.raises(CheckpointError, match="is damaged"):
         load_policy(edited)
