@@ -1,5 +1,7 @@
-"""The paper study at scale=quick, end to end (CI): every block runs, the report is built from the
-runs alone and rebuilds byte-identically, and a killed study run again redoes no finished run."""
+"""The paper study at scale=quick, end to end: every block runs, the report is built from the
+runs alone and rebuilds byte-identically, and a killed study run again redoes no finished run.
+Slow (`python -m pytest -m slow tests/test_paper_study.py`): its 52 runs took 7.4 min on the 2-core
+machine, beyond what the default test run can hold."""
 
 from __future__ import annotations
 
@@ -16,6 +18,7 @@ from ssm_imitation.config import compose
 from ssm_imitation.study import study_jobs
 
 REPO = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.slow
 
 
 def _study(*args, sweep: Path, data: Path, **popen):
