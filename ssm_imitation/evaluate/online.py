@@ -343,9 +343,8 @@ def evaluate_online(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cf
 
     with contextlib.ExitStack() as stack:
         server, actor = None, policy
-        if udp:
-            if batch != 1:
-                raise ValueError(f"evaluate.batch must be 1 with evaluate.link=udp, got {batch}")
+        deadline_s = float(ev.link_deadline) * period if udp else None
+        if udp:  # (evaluate.batch is 1: the schema's rule; run_trials refuses a batched env)
             key = link_key(ev.link_key_file)
             if ev.link_address is None:
                 server = stack.enter_context(local_server(policy, key, observation_envelope(obs_signals)))
@@ -356,7 +355,7 @@ def evaluate_online(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cf
                     log.warning("evaluate.lpf_tau is ignored with evaluate.link_address: the server's --lpf-tau applies")
             client = PolicyClient(*address, key)
             stack.callback(client.close)
-            actor = LinkPolicy(client, float(ev.link_deadline) * period, int(ev.link_max_misses),
+            actor = LinkPolicy(client, deadline_s, int(ev.link_max_misses),
                                _pos_index(obs_signals))
             log.info("online %s through the link at %s:%d (deadline %g ms)", task_cfg.name, *address,
                      1e3 * actor.deadline_s)
@@ -375,7 +374,7 @@ def evaluate_online(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cf
                     bar.update(len(chunk))
         finally:
             env.close()
-        link = _link_summary(trials, server, float(ev.link_deadline) * period) if udp else None
+        link = _link_summary(trials, server, deadline_s) if udp else None
 
     envelope = _envelope(demos, obs_signals, period)
     model_share = policy.seconds / run_s
