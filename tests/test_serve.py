@@ -412,3 +412,18 @@ def test_cli_stops_cleanly_on_ctrl_c_also_as_a_background_job(run):
     finally:
         proc.kill()
     assert proc.returncode == 0 and "Traceback" not in err and "answered 0 of 0 datagrams" in err, err
+
+
+def test_cli_stops_cleanly_on_sigterm(run):
+    """`kill PID` (SIGTERM) stops the server the same clean way: exit code 0 and its summary."""
+    import signal
+
+    proc = subprocess.Popen([sys.executable, "-m", "ssm_imitation.serve", str(run), "--insecure"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+    try:
+        assert proc.stdout.readline().startswith(f"serving {run} on 127.0.0.1:")
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=20)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0 and "Traceback" not in err and "answered 0 of 0 datagrams" in err, err
