@@ -12,8 +12,10 @@ For each task, in the same process, on one CPU core (sched_setaffinity, one thre
   follower   the same env stepped for the same simulated time with a held PolicyReference
              (follower + scene + controller, no leader, no operator): the reference run
   mj_step    bare mj_step of the env's model and the leader's model, both arms held by applying
-             their bias torques (the physics floor, no controller, no Python per step)
-and prints their real-time factors side by side with the ratios. Target: teleop >= 10x.
+             their bias torques (no controller, no Python per step; the arm at rest, no contact)
+  physics    the teleop trials' own time inside mj_step1 / mj_step2 (both arms, contacts as they
+             came): the floor of this collection, what no controller speed-up can beat
+and prints their real-time factors side by side with the ratios. Target: teleop >= 20x.
 """
 
 from __future__ import annotations
@@ -42,6 +44,29 @@ def _one_core() -> int:
     return core
 
 
+class PhysicsClock:
+    """Wraps `mujoco.mj_step1` / `mj_step2` (robosuite's sim and the leader call them through the
+    module) and sums the wall time spent inside them (s)."""
+
+    def __init__(self):
+        self.seconds = 0.0
+        self._orig = (mujoco.mj_step1, mujoco.mj_step2)
+
+    def _timed(self, fn):
+        def call(model, data):
+            t0 = time.perf_counter()
+            fn(model, data)
+            self.seconds += time.perf_counter() - t0
+        return call
+
+    def __enter__(self):
+        mujoco.mj_step1, mujoco.mj_step2 = (self._timed(f) for f in self._orig)
+        return self
+
+    def __exit__(self, *exc):
+        mujoco.mj_step1, mujoco.mj_step2 = self._orig
+
+
 def bench(task: str, trials: int) -> dict:
     from ssm_imitation.config import compose
     from ssm_imitation.control.reference import PolicyReference
@@ -58,6 +83,9 @@ def bench(task: str, trials: int) -> dict:
         at = session.run(derive_seed(0, "bench", k + 1))
         wall += time.perf_counter() - t0
         sim += (at.td.batch_size[0] - 1) * session.period
+    with PhysicsClock() as clock:  # the same trials again, their physics timed (the wrappers cost ~1 %)
+        for k in range(trials):
+            session.run(derive_seed(0, "bench", k + 1))
     env = session.env
     env.reset(seed=0)
     env.robots[0].composite_controller.set_reference(PolicyReference("hold"))
@@ -80,7 +108,8 @@ def bench(task: str, trials: int) -> dict:
         leader.data.qfrc_applied[:] = leader.data.qfrc_bias
         mujoco.mj_step(leader.model, leader.data)
     step_rtf = n * model.opt.timestep / (time.perf_counter() - t0)
-    return {"task": task, "sim_s": sim, "teleop": sim / wall, "follower": follower_sim / follower_wall, "mj_step": step_rtf}
+    return {"task": task, "sim_s": sim, "teleop": sim / wall, "follower": follower_sim / follower_wall, "mj_step": step_rtf,
+            "physics": sim / clock.seconds}
 
 
 def main() -> None:
@@ -95,12 +124,16 @@ def main() -> None:
     core = _one_core()
     rows = [bench(t, args.trials) for t in args.tasks]
     print(f"real-time factor (simulated s / wall s), one core (cpu {core}), two arms at 2 ms")
-    print(f"{'task':20s} {'sim s':>7s} {'teleop':>8s} {'follower':>9s} {'mj_step':>8s} {'teleop/follower':>16s} {'teleop/mj_step':>15s}")
+    print(f"{'task':20s} {'sim s':>7s} {'teleop':>8s} {'follower':>9s} {'mj_step':>8s} {'physics':>8s} "
+          f"{'teleop/follower':>16s} {'teleop/mj_step':>15s} {'teleop/physics':>15s}")
     for r in rows:
         print(f"{r['task']:20s} {r['sim_s']:7.1f} {r['teleop']:7.1f}x {r['follower']:8.1f}x {r['mj_step']:7.1f}x "
-              f"{r['teleop'] / r['follower']:16.2f} {r['teleop'] / r['mj_step']:15.2f}")
-    worst = min(r["teleop"] for r in rows)
-    print(f"slowest teleop: {worst:.1f}x real time (target >= 10x): {'ok' if worst >= 10 else 'BELOW TARGET'}")
+              f"{r['physics']:7.1f}x {r['teleop'] / r['follower']:16.2f} {r['teleop'] / r['mj_step']:15.2f} "
+              f"{r['teleop'] / r['physics']:15.2f}")
+    worst = min(rows, key=lambda r: r["teleop"])
+    verdict = "ok" if worst["teleop"] >= 20 else (
+        "BELOW TARGET" + (f"; its physics alone runs at {worst['physics']:.1f}x" if worst["physics"] < 20 else ""))
+    print(f"slowest teleop: {worst['task']} {worst['teleop']:.1f}x real time (target >= 20x): {verdict}")
 
 
 if __name__ == "__main__":

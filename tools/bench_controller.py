@@ -8,6 +8,7 @@ process, so one run prints the before and after tables.
 
 Rows (per control period; median over `repeats` interleaved rounds, ratio per round):
   raw mj_step x50            the follower's compiled model alone (reference)
+  raw mj_step x50, both arms the follower's and the leader's models: the physics a teleop period holds
   teleop control period      50 x (step1, robot.control [law + operator + leader step], step2): the
                              path robosuite's env.step runs per substep, without its observables
   policy control period      same with a PolicyReference (no leader arm)
@@ -92,6 +93,14 @@ def main():
         for _ in range(SUBSTEPS):
             mujoco.mj_step(model, raw)
 
+    bare = LeaderArm(like=model)  # a second arm of the leader's model for the both-arms reference
+    bare.reset(q0)
+
+    def raw_both_period():
+        for _ in range(SUBSTEPS):
+            mujoco.mj_step(model, raw)
+            mujoco.mj_step(bare.model, bare.data)
+
     def control_period():
         for i in range(SUBSTEPS):
             sim.step1()
@@ -103,7 +112,7 @@ def main():
 
     teleop = LeaderReference(LeaderArm(like=model), SineOperator(q0))
     policy = PolicyReference("interpolate")
-    rows = {"raw mj_step x50": [], "teleop control period": [], "policy control period": [], "teleop env.step (robosuite)": []}
+    rows = {"raw mj_step x50": [], "raw mj_step x50, both arms": [], "teleop control period": [], "policy control period": [], "teleop env.step (robosuite)": []}
     for ref in (teleop, policy):  # compile / warm up
         ctrl.set_reference(ref)
         control_period()
@@ -112,6 +121,8 @@ def main():
         # raw steps start from the controlled arm's current state and hold its last torques
         mujoco.mj_copyData(raw, model, data)
         rows["raw mj_step x50"].append(timed(raw_period, args.periods))
+        mujoco.mj_copyData(raw, model, data)
+        rows["raw mj_step x50, both arms"].append(timed(raw_both_period, args.periods))
         ctrl.set_reference(teleop)
         rows["teleop control period"].append(timed(control_period, args.periods))
         rows["teleop env.step (robosuite)"].append(timed(env_period, max(args.periods // 4, 1)))
@@ -125,8 +136,11 @@ def main():
         ts = np.array(ts)
         t = float(np.median(ts))
         print(f"{name:28s}{t * 1e3:11.3f}{t / SUBSTEPS * 1e6:12.1f}{float(np.median(ts / raw_t)):8.2f}x")
-    ratio = float(np.median(np.array(rows["teleop control period"]) / raw_t))
-    print(f"overhead ratio (teleop control period / raw): {ratio:.2f}x (target <= 3x)")
+    teleop = np.array(rows["teleop control period"])
+    ratio = float(np.median(teleop / raw_t))
+    both = float(np.median(teleop / np.array(rows["raw mj_step x50, both arms"])))
+    print(f"teleop control period / raw follower mj_step: {ratio:.2f}x (target <= 2x); "
+          f"/ raw mj_step of both arms: {both:.2f}x")
 
 
 if __name__ == "__main__":
