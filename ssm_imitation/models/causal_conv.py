@@ -13,7 +13,6 @@ four taps, their masks and their gradients in two passes instead of a dozen tens
 from __future__ import annotations
 
 import numba
-import numpy as np
 import torch
 
 from ssm_imitation.models.selective_scan import _FASTMATH, _np, _use_torch_threads
