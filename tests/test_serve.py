@@ -398,8 +398,10 @@ def test_cli_missing_run_folder_is_one_line_with_exit_code_2(tmp_path, capsys):
     assert e.value.code == 2 and err == f"error: run folder {tmp_path / 'missing'} does not exist (see --help)\n"
 
 
-def test_cli_stops_cleanly_on_ctrl_c_also_as_a_background_job(run):
-    """Started with SIGINT ignored (as `cmd &` in a script starts it), Ctrl-C still stops it cleanly."""
+@pytest.mark.parametrize("stop", ["SIGINT", "SIGTERM"])
+def test_cli_stops_cleanly_on_ctrl_c_and_on_kill(run, stop):
+    """Ctrl-C (SIGINT), also where the server was started with SIGINT ignored (as `cmd &` in a
+    script starts it), and `kill PID` (SIGTERM) stop it cleanly: exit code 0 and its summary."""
     import signal
 
     proc = subprocess.Popen([sys.executable, "-m", "ssm_imitation.serve", str(run), "--insecure"],
@@ -407,22 +409,7 @@ def test_cli_stops_cleanly_on_ctrl_c_also_as_a_background_job(run):
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     try:
         assert proc.stdout.readline().startswith(f"serving {run} on 127.0.0.1:")
-        proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=20)
-    finally:
-        proc.kill()
-    assert proc.returncode == 0 and "Traceback" not in err and "answered 0 of 0 datagrams" in err, err
-
-
-def test_cli_stops_cleanly_on_sigterm(run):
-    """`kill PID` (SIGTERM) stops the server the same clean way: exit code 0 and its summary."""
-    import signal
-
-    proc = subprocess.Popen([sys.executable, "-m", "ssm_imitation.serve", str(run), "--insecure"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
-    try:
-        assert proc.stdout.readline().startswith(f"serving {run} on 127.0.0.1:")
-        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(getattr(signal, stop))
         _, err = proc.communicate(timeout=20)
     finally:
         proc.kill()
