@@ -1,6 +1,7 @@
 """LSTM baseline: TorchRL's `LSTMModule` (num_layers, dropout between layers) + a linear head.
 
-State: `recurrent_state_h`, `recurrent_state_c` [num_layers, hidden]. In sequence mode TorchRL's
+State: `recurrent_state_h`, `recurrent_state_c` [num_layers, hidden]. Step mode runs the module's
+`torch.nn.LSTM` directly, as LSTMModule's own step mode does. In sequence mode TorchRL's
 `LSTMModule` writes the true ("next", state) at the last step of each row only (zeros before,
 its documented convention), which is what truncated BPTT carries to the next chunk.
 """
@@ -49,7 +50,9 @@ class LSTM(Encoder):
         return self.head(td.get(FEATURES)), {k: td.get((NEXT, k)) for k in (LSTM_H, LSTM_C)}
 
     def _step(self, x, reset, state):
-        td = TensorDict({FEATURES: x, IS_INIT: reset[:, None], **state}, [x.shape[0]])
-        with set_recurrent_mode(False):
-            td = self.lstm(td)
-        return self.head(td.get(FEATURES)), {k: td.get((NEXT, k)) for k in (LSTM_H, LSTM_C)}
+        # What LSTMModule's step mode does (the state zeroed where is_init, one step of its
+        # torch.nn.LSTM), without its TensorDict round trip: that costs twice the LSTM at batch 1.
+        keep = (~reset).to(x.dtype)[:, None, None]
+        h, c = ((state[k] * keep).transpose(0, 1).contiguous() for k in (LSTM_H, LSTM_C))
+        y, (h, c) = self.lstm.lstm(x[:, None], (h, c))
+        return self.head(y[:, 0]), {LSTM_H: h.transpose(0, 1), LSTM_C: c.transpose(0, 1)}
