@@ -196,18 +196,23 @@ def table2(rep: Report, runs: list[StudyRun]) -> None:
                             f"paper {paper[j]}/{t2['trials']}, ours {k}/{n} [{lo:.2f}, {hi:.2f}]")
             parts += [f"{paper[j]}/{t2['trials']}" if paper else "–", per_seed, f"{k}/{n} [{lo:.2f}, {hi:.2f}]", verdict]
         rep.add(f"| {TABLE2_LABELS[row]} | " + " | ".join(parts) + " |")
-    rep.add("", "Where the trials ended (pooled over seeds): failure kinds, the furthest task phase reached, and "
-            "the closed loop's spectral radius (median over the probed steps of the first test demos, seed by "
-            "seed; above 1 a disturbance grows from period to period):", "",
-            "| model | task | failure kinds | furthest phase | spectral radius per seed |", "|---|---|---|---|---|")
+    rep.add("", "Where the trials ended (pooled over seeds): failure kinds, the furthest task phase reached, and, "
+            "seed by seed, the closed loop's spectral radius (median over the probed steps of the first test "
+            "demos; above 1 a disturbance grows from period to period) and its channel gains (how much of a "
+            "follower's angle or torque disturbance the next command passes on; median over the axes of the "
+            "per-axis medians; an angle gain near 1 is a policy that copies the follower):", "",
+            "| model | task | failure kinds | furthest phase | spectral radius per seed | angle gain per seed "
+            "| torque gain per seed |", "|---|---|---|---|---|---|---|")
     for row in rows:
         for t in t2["tasks"]:
             rs = _online(runs, row, t)
             if rs:
-                radius = ", ".join(f"{(r.metrics['online'].get('stability') or {}).get('spectral_radius_median', float('nan')):.2f}"
-                                   for r in rs)
+                cells = [", ".join(f"{value(r.metrics['online'].get('stability') or {}):.2f}" for r in rs) for value in (
+                    lambda g: g.get("spectral_radius_median", float("nan")),
+                    lambda g: float(np.median(g.get("angle_gain_median") or [float("nan")])),
+                    lambda g: float(np.median(g.get("torque_gain_median") or [float("nan")])))]
                 rep.add(f"| {TABLE2_LABELS[row]} | {TASK_TITLES[t]} | {_tally(rs, 'failures')} | {_tally(rs, 'phases')} "
-                        f"| {radius} |")
+                        f"| " + " | ".join(cells) + " |")
     rep.add("")
     plt = _figure("table2")
     fig, axes = plt.subplots(1, len(t2["tasks"]), figsize=(6 * len(t2["tasks"]), 0.45 * len(rows) + 1.5), squeeze=False)
