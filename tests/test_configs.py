@@ -39,7 +39,7 @@ def test_every_model_builds_for_every_window(model, window):
     encoder = hydra.utils.instantiate(cfg.model)
     assert isinstance(encoder, MODELS[model])
     if model == "transformer":
-        assert encoder.capacity == (cfg.window.length or cfg.task.max_steps)
+        assert encoder.capacity == (cfg.window.length or cfg.task.max_steps + 1)  # a whole episode: its periods + 1 observations
 
 
 @pytest.mark.parametrize("a_init", [p.stem for p in sorted((conf_dir() / "a_init").glob("*.yaml"))])

@@ -32,7 +32,7 @@ print(type(enc).__name__, enc.capacity, round(cfg.task.max_duration / cfg.task.c
 """
     name, capacity, steps, logger = installed.run(["-", "-c", code], cwd=tmp_path).stdout.split()
     assert (name, logger) == ("Transformer", "torchrl.record.loggers.TensorboardLogger")
-    assert int(capacity) == int(steps) > 100  # the whole episode, from the `ssm.steps` resolver
+    assert int(capacity) == int(steps) + 1 > 100  # the whole episode (its periods + 1 observations), from `ssm.steps`
 
 
 @pytest.mark.parametrize("script", ["ssm-imitation", "ssm-imitation-collect"])

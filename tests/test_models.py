@@ -334,3 +334,16 @@ def test_fused_mamba_step_keeps_normalisation_and_execution_bounds(batch):
     for k in outs[0]:
         assert (outs[0][k] - outs[1][k]).abs().max() < 1e-6
     assert not torch.equal(outs[1][ACTION], outs[2][ACTION])  # the second call read the state the first wrote
+
+
+def test_a_whole_episode_transformer_holds_an_episode_that_ran_to_the_limit():
+    """With context=None an episode of max_len periods (max_len + 1 recorded observations, the
+    initial one too) fits the capacity: the last output still sees the episode's first row."""
+    torch.manual_seed(0)
+    model = Transformer(context=None, max_len=8, dropout=0.0).double().eval()
+    assert model.capacity == 9
+    obs, is_init = episodes(1, 9)
+    out = run_sequence(model, obs, is_init)[ACTION]
+    moved = obs.clone()
+    moved[:, 0] += 1.0  # only the first observation differs
+    assert (run_sequence(model, moved, is_init)[ACTION][:, -1] - out[:, -1]).abs().max() > 1e-6

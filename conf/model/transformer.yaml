@@ -8,4 +8,4 @@ n_layers: 2        # pre-LN encoder layers
 d_ff: 128          # feed-forward width
 dropout: 0.25      # attention and residual dropout
 context: ${window.length}   # attention window (steps); null = the whole episode (up to max_len)
-max_len: ${task.max_steps}  # episode limit (steps): the context capacity when context is null
+max_len: ${task.max_steps}  # episode limit (control periods): with context null the capacity is max_len + 1 observations

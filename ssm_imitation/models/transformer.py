@@ -5,8 +5,9 @@
 
 Each output at step t is the last output of the Transformer run on the window of inputs
 [max(episode start, t - capacity + 1), t], positions counted 0, 1, ... from the window's oldest
-row. capacity = `context` (e.g. 20) or, with `context=None`, `max_len` (the episode limit in
-steps). Step mode keeps that window as state (`recurrent_state_context` [capacity, obs],
+row. capacity = `context` (e.g. 20) or, with `context=None`, `max_len` + 1 (`max_len` is the
+episode limit in control periods; an episode of that many periods records one observation more,
+the initial one, so the whole episode fits and no window is cut). Step mode keeps that window as state (`recurrent_state_context` [capacity, obs],
 normalised inputs, newest last, and `recurrent_state_fill` [1], how many of its rows are
 valid) and reruns the Transformer on it: O(capacity) per step. Sequence mode computes the same
 numbers: one causal pass when no window is cut by the capacity, otherwise one pass per window.
@@ -47,13 +48,14 @@ def _last_rows(layer: nn.TransformerEncoderLayer, h: torch.Tensor, mask: torch.T
 
 
 class Transformer(Encoder):
-    """Transformer encoder; kwargs are conf/model/transformer.yaml (`context` steps or None, `max_len` steps)."""
+    """Transformer encoder; kwargs are conf/model/transformer.yaml (`context` steps or None, `max_len`
+    control periods: the whole-episode capacity is max_len + 1 observations)."""
 
     carries_state = False
 
     def __init__(self, obs_dim: int = 16, act_dim: int = 16, d_model: int = 32, n_heads: int = 4, n_layers: int = 2,
                  d_ff: int = 128, dropout: float = 0.25, context: int | None = 20, max_len: int | None = None):
-        capacity = context if context is not None else max_len
+        capacity = context if context is not None else (None if max_len is None else int(max_len) + 1)
         if capacity is None or int(capacity) < 1:
             raise ValueError(f"Transformer needs context >= 1 or, for the whole episode, max_len >= 1; got "
                              f"context={context}, max_len={max_len}")
