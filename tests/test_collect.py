@@ -331,3 +331,25 @@ def test_demo_statistics_of_a_set(tmp_path):
     assert st["phase_start"] is None and st["target_placement"] is None and st["corrections"] == 0
     table = statistics_table({"a": st, "b": st})
     assert "| duration, coefficient of variation | " in table and "| phase start times, mean std (s) | - | - |" in table
+
+
+def test_demos_cut_by_the_episode_limit_are_counted_and_warned_about(tmp_path, caplog):
+    """A set whose demos ran to task.max_duration before the operator finished says so (report and
+    warning); the default up-down limit holds the operator's demos whole."""
+    import json
+
+    from ssm_imitation.data import demo_folder, load_demos
+    from ssm_imitation.keys import NEXT, TRUNCATED
+    from ssm_imitation.teleop.collection import REPORT_JSON, collect
+
+    for extra, cut in (([], 0), (["task.max_duration=2.0"], 2)):
+        cfg = compose(["task=up_down_twice", "collect.n_demos=2", "collect.n_train=1", "collect.pictures=false",
+                       f"data.root={tmp_path}", *extra])
+        folder = demo_folder(cfg.data.root, cfg.task, cfg.collect, cfg.bilateral, seed=int(cfg.seed))
+        caplog.clear()
+        with caplog.at_level("WARNING", logger="ssm_imitation.collect"):
+            collect(cfg.task, cfg.collect, cfg.bilateral, folder, seed=int(cfg.seed))
+        demos = load_demos(folder)
+        flags = [bool(e[NEXT, TRUNCATED][-1]) for s in ("train", "test") for e in demos.episodes(s)]
+        assert sum(flags) == cut == json.loads((folder / REPORT_JSON).read_text())["truncated"]
+        assert ("ran to the episode limit" in caplog.text) == bool(cut), caplog.text

@@ -2,7 +2,7 @@
 name: up_down_twice
 env_name: UpDownTwice            # robosuite environment registered by ssm_imitation.envs
 control_period: 0.1       # model period of the demonstrations and of training (s)
-max_duration: 12.0        # episode limit (s)
+max_duration: 18.0        # episode limit (s): the operator's slowest demos (timing CV 0.15, pauses) take ~15 s
 max_steps: ${ssm.steps:${task.max_duration},${task.control_period}}  # episode limit in model steps
 scene: ${scene.up_down_twice}     # this task's section of the scene group (conf/scene/*.yaml): per-trial variation
 # Closed-loop metrics of the task (ssm_imitation.evaluate.online):

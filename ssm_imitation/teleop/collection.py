@@ -39,6 +39,7 @@ def collection_report(demos) -> dict:
         "success_rate": len(eps) / attempts,
         "failure_kinds": kinds,
         "demos_with_corrections": sum(1 for e in eps if e.get("corrections")),
+        "truncated": sum(1 for e in eps if e.get("truncated")),  # ran to task.max_duration before the plan ended
         "corrections": sum(len(e.get("corrections", [])) for e in eps),
         "mean_duration_s": float(np.mean([e["duration_s"] for e in eps])),
         "statistics": demo_statistics(demos),
@@ -80,6 +81,10 @@ def collect(task_cfg: DictConfig, collect_cfg: DictConfig, bilateral_cfg: DictCo
         save_pictures(demos, session or Teleoperation(task_cfg, collect_cfg, bilateral_cfg, seed=seed))
     log.info("%s: %d demos, %d attempts (success %.0f%%), %d corrections -> %s", report["task"], report["demos"],
              report["attempts"], 100 * report["success_rate"], report["corrections"], folder)
+    if report["truncated"]:
+        log.warning("%s: %d of %d demos ran to the episode limit (task.max_duration=%gs) before the operator "
+                    "finished: their motion is cut short", report["task"], report["truncated"], report["demos"],
+                    float(task_cfg.max_duration))
     if report["success_rate"] < REQUIRED_SUCCESS:
         log.warning("%s: the operator succeeded on %.0f%% of attempts, below the required %.0f%% (failures %s)",
                     report["task"], 100 * report["success_rate"], 100 * REQUIRED_SUCCESS, report["failure_kinds"])
