@@ -207,10 +207,7 @@ def table2(rep: Report, runs: list[StudyRun]) -> None:
         for t in t2["tasks"]:
             rs = _online(runs, row, t)
             if rs:
-                cells = [", ".join(f"{value(r.metrics['online'].get('stability') or {}):.2f}" for r in rs) for value in (
-                    lambda g: g.get("spectral_radius_median", float("nan")),
-                    lambda g: float(np.median(g.get("angle_gain_median") or [float("nan")])),
-                    lambda g: float(np.median(g.get("torque_gain_median") or [float("nan")])))]
+                cells = [", ".join(f"{r.loop()[m]:.2f}" for r in rs) for m in ("radius", "angle", "torque")]
                 rep.add(f"| {TABLE2_LABELS[row]} | {TASK_TITLES[t]} | {_tally(rs, 'failures')} | {_tally(rs, 'phases')} "
                         f"| " + " | ".join(cells) + " |")
     rep.add("")

@@ -82,10 +82,11 @@ def write_selection_report(sweep_dir: str | Path) -> Path:
     if effects:
         lines += ["## Each robustness measure alone", "",
                   "At each encoder's paper width and dropout (robust=none and all from the grid above); validation "
-                  "successes per task, and the closed loop's spectral radius on the first test demos' inputs "
-                  "(median over probed steps).", "",
-                  "| encoder | measure | " + " | ".join(TASKS) + " | spectral radius (cup / case) |",
-                  "|---|---|" + "---|" * len(TASKS) + "---|"]
+                  "successes per task, and on the first test demos' inputs the closed loop's spectral radius "
+                  "(median over probed steps) and its angle gain (how much of a follower's angle disturbance the "
+                  "next command passes on, median over the axes; near 1: a policy that copies the follower).", "",
+                  "| encoder | measure | " + " | ".join(TASKS) + " | spectral radius (cup / case) | angle gain (cup / case) |",
+                  "|---|---|" + "---|" * len(TASKS) + "---|---|"]
         table: dict[tuple[str, str], dict] = defaultdict(dict)
         for r in effects:
             table[r.block.removesuffix("_effect"), r.override("robust") or "none"][r.task] = r
@@ -95,9 +96,9 @@ def write_selection_report(sweep_dir: str | Path) -> Path:
                 if not by_task:
                     continue
                 cells = [f"{_success(by_task[t])[0]}/{_success(by_task[t])[1]}" if t in by_task else "–" for t in TASKS]
-                radius = " / ".join(f"{((by_task[t].metrics['online'].get('stability') or {}).get('spectral_radius_median') or float('nan')):.2f}"
-                                    if t in by_task else "–" for t in TASKS)
-                lines.append(f"| {enc} | {measure} | " + " | ".join(cells) + f" | {radius} |")
+                loop = [" / ".join(f"{by_task[t].loop()[m]:.2f}" if t in by_task else "–" for t in TASKS)
+                        for m in ("radius", "angle")]
+                lines.append(f"| {enc} | {measure} | " + " | ".join(cells + loop) + " |")
         lines.append("")
     return atomic_write_text(sweep_dir / "report" / "selection.md", "\n".join(lines) + "\n")
 

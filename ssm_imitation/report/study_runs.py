@@ -6,6 +6,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 
@@ -34,6 +35,16 @@ class StudyRun:
     @property
     def task(self) -> str:
         return self.config["task"]["name"]
+
+    def loop(self) -> dict[str, float]:
+        """The closed loop's stability measures of the run's online stage (`evaluate.stability`):
+        "radius" (spectral radius, median over the probed steps) and "angle" / "torque" gain (median
+        over the axes of the per-axis medians); NaN where the run recorded none."""
+        g = (self.metrics.get("online") or {}).get("stability") or {}
+        nan = float("nan")
+        return {"radius": g.get("spectral_radius_median", nan),
+                "angle": float(np.median(g["angle_gain_median"])) if g.get("angle_gain_median") else nan,
+                "torque": float(np.median(g["torque_gain_median"])) if g.get("torque_gain_median") else nan}
 
     @property
     def seed(self) -> int:
