@@ -31,7 +31,7 @@ study:
       sweep:
         +experiment/table2_row: [replay_demo, replay_mean]
         task: [cup_placing, case_loading]
-        train.seed: ${sweep_scale.seeds}
+        train.seed: [0]  # they train nothing: every training seed gives the same 20 trials, so they run once
     table2_selected:
       sweep:
         +experiment/table2_row: [mamba_selected, lstm_selected, transformer_full_selected, transformer_w20_selected]
