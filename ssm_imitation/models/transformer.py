@@ -7,9 +7,10 @@ Each output at step t is the last output of the Transformer run on the window of
 [max(episode start, t - capacity + 1), t], positions counted 0, 1, ... from the window's oldest
 row. capacity = `context` (e.g. 20) or, with `context=None`, `max_len` + 1 (`max_len` is the
 episode limit in control periods; an episode of that many periods records one observation more,
-the initial one, so the whole episode fits and no window is cut). Step mode keeps that window as state (`recurrent_state_context` [capacity, obs],
-normalised inputs, newest last, and `recurrent_state_fill` [1], how many of its rows are
-valid) and reruns the Transformer on it: O(capacity) per step. Sequence mode computes the same
+the initial one, so the whole episode fits and no window is cut). Step mode keeps that window
+as state (`recurrent_state_context` [capacity, obs], normalised inputs, newest last, and
+`recurrent_state_fill` [1], how many of its rows are valid) and reruns the Transformer on it:
+O(capacity) per step. Sequence mode computes the same
 numbers: one causal pass when no window is cut by the capacity, otherwise one pass per window.
 The last encoder layer, the final LayerNorm and the head run only for the rows whose output is
 used (a window's last row; a step's one row), with keys and values from every row.
