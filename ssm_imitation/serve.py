@@ -60,23 +60,24 @@ log = logging.getLogger(__name__)
 __all__ = ["DATAGRAM_SIZE", "EPISODE_START", "PolicyClient", "PolicyServer", "make_server", "pack", "main"]
 
 
-def run_period(run: str | Path) -> float | None:
-    """The execution period (s) recorded in a run's config (`policy.execution_period` of its task
-    period and evaluate.control_period); None if the run records no task period."""
+def run_config(run: str | Path) -> dict:
+    """The resolved config a run folder or checkpoint records (one checkpoint read)."""
     from ssm_imitation.train.checkpoint import read_checkpoint
 
-    _, config, _ = read_checkpoint(run)
+    return read_checkpoint(run)[1]
+
+
+def run_period(config: dict) -> float | None:
+    """The execution period (s) a run's config records (`policy.execution_period` of its task
+    period and evaluate.control_period); None if it records no task period."""
     task_period = (config.get("task") or {}).get("control_period")
     if task_period is None:
         return None
     return execution_period(task_period, (config.get("evaluate") or {}).get("control_period"))
 
 
-def run_obs_signals(run: str | Path) -> list[str]:
+def run_obs_signals(config: dict) -> list[str]:
     """The follower signals of a run's observation (`collect.obs_signals`; default pos, torque)."""
-    from ssm_imitation.train.checkpoint import read_checkpoint
-
-    _, config, _ = read_checkpoint(run)
     return list((config.get("collect") or {}).get("obs_signals") or (POS, TORQUE))
 
 
@@ -91,11 +92,12 @@ def make_server(run: str | Path, key: bytes | None, host: str = "127.0.0.1", por
     if int(encoder.obs_dim) != 16 or int(encoder.act_dim) != 16:
         raise LinkError(f"{run}: the link carries 16 observation and 16 action values; this model has "
                         f"{encoder.obs_dim} and {encoder.act_dim}")
+    config = run_config(run)
     if lpf_tau is not None:
-        period_s = run_period(run) if period_s is None else period_s
+        period_s = run_period(config) if period_s is None else period_s
         if period_s is None:
             raise LinkError(f"--lpf-tau needs --period: {run} records no control period")
-    bounds = observation_envelope(run_obs_signals(run)) if envelope else None
+    bounds = observation_envelope(run_obs_signals(config)) if envelope else None
     return PolicyServer(make_policy(encoder, lpf_tau, period_s), key, host, port, envelope=bounds,
                         session_timeout_s=session_timeout_s)
 
@@ -129,7 +131,7 @@ def export(run: str | Path, out: str | Path, batch: int = 1) -> Path:
     out = Path(out)
     with atomic_path(out) as tmp:
         torch.export.save(program, tmp)
-    atomic_write_json(out.with_suffix(".json"), program_info(encoder, batch, run_period(run)))
+    atomic_write_json(out.with_suffix(".json"), program_info(encoder, batch, run_period(run_config(run))))
     return out
 
 

@@ -106,27 +106,3 @@ def test_fused_ssm_op_equals_torch_ops(gated):
         outs.append([y.detach(), hs.detach(), *(v.grad for v in args)])
     for numba_v, torch_v in zip(*outs):  # dA sums over every step: the chunked scan's rounding shows most there
         assert ((numba_v - torch_v).abs() / (1.0 + numba_v.abs())).max() < 1e-8
-
-
-def test_fused_causal_conv_equals_the_torch_taps_with_resets_inside_rows():
-    """The block's conv as one numba op (the CPU path) against its torch taps (any device), values
-    and gradients in float64, with episodes starting at a row's first step, inside rows and at the last."""
-    from ssm_imitation.models.mamba import MambaBlock
-
-    torch.manual_seed(0)
-    block = MambaBlock(16, 32, 4, 4, 1, True, None).double()
-    nb, nt = 5, 23
-    reset = torch.zeros(nb, nt, dtype=torch.bool)
-    reset[1, 0] = reset[2, 7] = reset[3, 1] = reset[4, nt - 1] = True
-    x = torch.randn(nb, nt, 32, dtype=torch.float64, requires_grad=True)
-    conv0 = torch.randn(nb, 32, 3, dtype=torch.float64, requires_grad=True)
-    weights = (x, conv0, block.conv1d.weight, block.conv1d.bias)
-    outs = []
-    for fused in (False, True):
-        for v in weights:
-            v.grad = None
-        y, state = block._conv(x, reset, conv0, fused=fused)
-        (y.sin().sum() + (state * torch.arange(3.0, dtype=torch.float64)).sum()).backward()
-        outs.append([y.detach(), state.detach(), *(v.grad.clone() for v in weights)])
-    for taps, fused in zip(*outs):
-        torch.testing.assert_close(fused, taps, rtol=1e-12, atol=1e-12)

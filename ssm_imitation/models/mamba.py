@@ -35,7 +35,6 @@ from torchrl.modules import recurrent_mode
 
 from ssm_imitation.keys import ACTION, IS_INIT, MAMBA_CONV, MAMBA_SSM, NEXT, OBSERVATION
 from ssm_imitation.models.base import Encoder
-from ssm_imitation.models.causal_conv import causal_conv
 from ssm_imitation.models.selective_scan import _phi, ssm_numba, ssm_torch
 
 SCANS = ("auto", "numba", "torch")  # the `scan` choices, see Mamba._scan_fn
@@ -102,19 +101,17 @@ class MambaBlock(nn.Module):
         """The diagonal state matrix [d_inner, d_state] (negative; Abar = exp(delta A), delta per model step)."""
         return -torch.exp(self.A_log) if hasattr(self, "A_log") else self.A_fixed
 
-    def _conv(self, x, reset, conv0, fused: bool = False):
+    def _conv(self, x, reset, conv0):
         """Causal depthwise conv that sees no input from before a reset, then SiLU; also the next conv state.
 
         x [B, T, C], conv0 [B, C, K-1] -> SiLU(conv output) [B, T, C] and the last K-1 inputs after
-        each step [B, T, C, K-1]. `fused`: the conv as one numba op (`causal_conv`, CPU); else K
-        shifted multiply-adds in torch (any device; faster than conv1d at these sizes).
+        each step [B, T, C, K-1]. Written as K shifted multiply-adds (faster than conv1d at these sizes).
         """
         nb, nt, _ = x.shape
         k = self.d_conv
         conv0 = conv0 * (~reset[:, 0]).to(x.dtype)[:, None, None]
         ext = torch.cat([conv0.transpose(1, 2), x], dim=1)  # [B, K-1+T, C]
-        w = self.conv1d.weight[:, 0, :]  # [C, K]
-        taps = [ext[:, j:j + nt] for j in range(k)]  # tap j holds the input of step t-K+1+j (views)
+        taps = [ext[:, j:j + nt] for j in range(k)]  # tap j holds the input of step t-K+1+j
         if nt > 1 and bool(reset[:, 1:].any()):  # an episode starts inside a row: hide the inputs before it
             t_idx = torch.arange(nt, device=x.device)
             seg_start = torch.where(reset, t_idx, -k).cummax(dim=1).values  # last reset at or before t
@@ -122,12 +119,10 @@ class MambaBlock(nn.Module):
             state = torch.stack(taps[1:], dim=-1)
         else:
             state = ext.unfold(1, k, 1)[..., 1:]  # a view
-        if fused:  # the same masks, inside the op
-            y = causal_conv(ext, w, self.conv1d.bias, reset)
-        else:
-            y = self.conv1d.bias + taps[0] * w[:, 0]
-            for j in range(1, k):
-                y = y + taps[j] * w[:, j]
+        w = self.conv1d.weight[:, 0, :]  # [C, K]
+        y = self.conv1d.bias + taps[0] * w[:, 0]
+        for j in range(1, k):
+            y = y + taps[j] * w[:, j]
         return F.silu(y), state
 
     def forward(self, u, reset, h0, conv0, ssm=ssm_numba):
@@ -136,7 +131,7 @@ class MambaBlock(nn.Module):
         ops (`ssm_torch`: any device, torch.export)."""
         xz = self.in_proj(u)
         x, z = (xz.chunk(2, dim=-1) if self.gmlp else (xz, None))
-        x, conv_next = self._conv(x, reset, conv0, fused=ssm is ssm_numba)
+        x, conv_next = self._conv(x, reset, conv0)
         dt, b, c = self.x_proj(x).split([self.dt_rank, self.d_state, self.d_state], dim=-1)
         y, hs = ssm(x, self.dt_proj(dt), self.A, b, c, h0, reset, self.D, z)
         return u + self.out_proj(y), hs, conv_next
