@@ -1,7 +1,7 @@
 """The paper study at scale=quick, end to end: every block runs, the report is built from the
 runs alone and rebuilds byte-identically, and a killed study run again redoes no finished run.
-Slow (`python -m pytest -m slow tests/test_paper_study.py`): its 52 runs took 7.4 min on the 2-core
-machine, beyond what the default test run can hold."""
+Its 52 runs take about 3.5 min on the 2-core machine (demos collected afresh), the longest part of
+the default test run."""
 
 from __future__ import annotations
 
@@ -18,7 +18,6 @@ from ssm_imitation.config import compose
 from ssm_imitation.study import study_jobs
 
 REPO = Path(__file__).resolve().parents[1]
-pytestmark = pytest.mark.slow
 
 
 def _study(*args, sweep: Path, data: Path, **popen):

@@ -60,6 +60,8 @@ def test_a_recurrent_encoder_has_its_state_in_the_loop():
     enc = Mamba().eval()
     out = loop_gains(make_policy(enc), enc, _inputs(30))
     assert out["points"] == 2 and np.isfinite(out["spectral_radius_median"]) and out["spectral_radius_median"] > 0
+    sparse = loop_gains(make_policy(enc), enc, _inputs(30), every=20)  # evaluate.stability_every
+    assert sparse["points"] == 1 and sparse["every"] == 20 and len(sparse["trace_radius"]) == 1
 
 
 def test_arnoldi_gives_the_dense_radius():

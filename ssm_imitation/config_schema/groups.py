@@ -245,6 +245,7 @@ class Evaluate(Group):
     lpf_tau: Positive | None  # s; null = off
     batch: Count
     hf_cutoff_hz: Positive
+    stability_every: Count  # demo steps between the loop-gain probes
     video: bool
     video_camera: Literal[CAMERAS]
     link: Literal["inprocess", "udp"]  # where the policy runs: in this process, or behind the UDP link

@@ -176,7 +176,7 @@ def loop_gains(policy, encoder, episodes: list[np.ndarray], eps: float = EPS, ev
             "angle_gain_median": med[:N_AXES].tolist(), "torque_gain_median": med[N_AXES:].tolist(),
             "angle_gain_max_axis": float(np.abs(med[:N_AXES]).max()),
             "torque_gain_max_axis": float(np.abs(med[N_AXES:]).max()), "points": int(len(rho)),
-            "trace_radius": traces[0]}
+            "trace_radius": traces[0], "every": int(every)}
 
 
 def plot_loop_gains(path, runs: dict[str, dict]) -> None:
@@ -190,12 +190,13 @@ def plot_loop_gains(path, runs: dict[str, dict]) -> None:
 
     fig, axes = plt.subplots(1, 3, figsize=(15, 3.8))
     for (label, g), colour in zip(runs.items(), plt.cm.tab10.colors):
-        axes[0].plot((np.arange(len(g["trace_radius"])) + 1) * 10 * 0.1, g["trace_radius"], "o-", ms=3, color=colour,
+        every = g.get("every", 10)  # (runs recorded before the probe spacing was a key: 10)
+        axes[0].plot((np.arange(len(g["trace_radius"])) + 1) * every, g["trace_radius"], "o-", ms=3, color=colour,
                      lw=1.0, label=label)
         axes[1].plot(range(1, N_AXES + 1), g["angle_gain_median"], "o-", color=colour, label=label)
         axes[2].plot(range(1, N_AXES + 1), g["torque_gain_median"], "o-", color=colour, label=label)
     axes[0].axhline(1.0, color="k", ls=":", lw=1)
-    axes[0].set(xlabel="time in the first test demo (s)", ylabel="spectral radius", yscale="log",
+    axes[0].set(xlabel="step of the first test demo (model periods)", ylabel="spectral radius", yscale="log",
                 title="closed loop (policy state + observation)")
     for ax, what in ((axes[1], "angle"), (axes[2], "torque")):
         ax.axhline(1.0, color="k", ls=":", lw=1)
