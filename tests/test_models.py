@@ -19,6 +19,7 @@ from ssm_imitation.models.selective_scan import selective_scan
 FACTORIES = {
     "mamba": lambda: Mamba(n_blocks=2),
     "mamba_gmlp": lambda: Mamba(gmlp=True, a_init={"learn": False, "init": "geometric", "value": -2.5}),
+    "mamba_noskip": lambda: Mamba(skips=False),
     "lstm": lambda: LSTM(),
     "transformer_w5": lambda: Transformer(context=5),
     "transformer_full": lambda: Transformer(context=None, max_len=64),
@@ -347,3 +348,20 @@ def test_a_whole_episode_transformer_holds_an_episode_that_ran_to_the_limit():
     moved = obs.clone()
     moved[:, 0] += 1.0  # only the first observation differs
     assert (run_sequence(model, moved, is_init)[ACTION][:, -1] - out[:, -1]).abs().max() > 1e-6
+
+
+@pytest.mark.parametrize("skips", [True, False])
+def test_without_skips_every_path_passes_through_the_ssm_state(skips):
+    """`skips=False` removes the residual and the D skip: with the SSM's output projection zeroed the
+    action no longer depends on the observation; with the skips it still does (the linear path)."""
+    torch.manual_seed(0)
+    model = Mamba(skips=skips).double().eval()
+    with torch.no_grad():
+        for block in model.blocks:
+            block.out_proj.weight.zero_()
+    obs, is_init = episodes(2, 6)
+    with torch.no_grad():
+        a = run_steps(model, obs, is_init)[0]
+        b = run_steps(model, obs + 1.0, is_init)[0]
+    assert torch.equal(a, b) != skips
+    assert ("D" in dict(model.blocks[0].named_parameters())) == skips

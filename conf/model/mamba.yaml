@@ -15,3 +15,5 @@ dropout: 0.0       # between the output linear layers (the paper: 0.25, retentio
 dt_rank: auto      # rank of the delta projection (auto = ceil(d_model / 16))
 a_init: ${a_init}  # A initialisation and whether it is learned (conf/a_init)
 scan: auto         # sequence-mode selective scan: numba (CPU), torch (chunked, any device), auto (numba on the CPU, torch on a GPU)
+# +model.skips=false: a diagnostic without the blocks' residual and D skip (their linear paths from
+# input to output; README, "Closed-loop robustness"); absent = true

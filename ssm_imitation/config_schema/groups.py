@@ -281,6 +281,7 @@ class MambaArgs(EncoderArgs):
     dt_rank: Count | Literal["auto"]
     a_init: AInit | None
     scan: Literal["auto", "numba", "torch"] = "auto"  # sequence-mode scan; auto = numba on the CPU, torch elsewhere
+    skips: bool = True  # the blocks' residual and D skip; +model.skips=false is a diagnostic without them
 
 
 class LSTMArgs(EncoderArgs):

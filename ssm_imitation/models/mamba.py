@@ -7,6 +7,8 @@ A `MambaBlock` is a residual: u + out_proj(SSM(SiLU(causal depthwise conv(in_pro
 the selective SSM of `selective_scan` (diagonal A, input-dependent B, C and delta = softplus(.),
 exact zero-order hold) and Mamba's D skip. With `gmlp=True` the block also has Mamba's gate
 branch: in_proj gives (x, z) and the SSM output is multiplied by SiLU(z) before out_proj.
+`skips=False` (a diagnostic) removes the residual and the D skip, the block's linear paths from
+its input to its output: what reaches the head has passed through the SSM state.
 
 State per block: h [d_inner, d_state] (`recurrent_state_ssm`) and the last d_conv - 1 conv
 inputs [d_inner, d_conv - 1] (`recurrent_state_conv`). In sequence mode, ("next",
@@ -75,9 +77,10 @@ class MambaBlock(nn.Module):
     """One residual Mamba block (see the module docstring); weights follow Mamba's layout."""
 
     def __init__(self, d_model: int, d_inner: int, d_state: int, d_conv: int, dt_rank: int, gmlp: bool,
-                 a_init: Mapping | None, dt_min: float = 1e-3, dt_max: float = 0.1):
+                 a_init: Mapping | None, dt_min: float = 1e-3, dt_max: float = 0.1, skips: bool = True):
         super().__init__()
         self.d_inner, self.d_state, self.d_conv, self.dt_rank, self.gmlp = d_inner, d_state, d_conv, dt_rank, gmlp
+        self.skips = bool(skips)
         self.in_proj = nn.Linear(d_model, d_inner * (2 if gmlp else 1), bias=False)
         self.conv1d = nn.Conv1d(d_inner, d_inner, d_conv, groups=d_inner, bias=True)  # its weights; see _conv
         self.x_proj = nn.Linear(d_inner, dt_rank + 2 * d_state, bias=False)
@@ -93,7 +96,10 @@ class MambaBlock(nn.Module):
             self.A_log = nn.Parameter(torch.log(-a))  # A = -exp(A_log) stays negative
         else:
             self.register_buffer("A_fixed", a)
-        self.D = nn.Parameter(torch.ones(d_inner))
+        if self.skips:
+            self.D = nn.Parameter(torch.ones(d_inner))
+        else:  # no D skip: a zero buffer (the kernels keep one code path)
+            self.register_buffer("D", torch.zeros(d_inner))
         self.out_proj = nn.Linear(d_inner, d_model, bias=False)
 
     @property
@@ -126,7 +132,7 @@ class MambaBlock(nn.Module):
         return F.silu(y), state
 
     def forward(self, u, reset, h0, conv0, ssm=ssm_numba):
-        """u [B, T, d_model] -> (u + block(u) [B, T, d_model], h trace [B, T, C, N], conv state [B, T, C, K-1]).
+        """u [B, T, d_model] -> (u + block(u) [B, T, d_model] (block(u) without `skips`), h trace [B, T, C, N], conv state [B, T, C, K-1]).
         `ssm`: softplus, selective scan, D skip and gate in one numba op (`ssm_numba`), or in torch
         ops (`ssm_torch`: any device, torch.export)."""
         xz = self.in_proj(u)
@@ -134,18 +140,19 @@ class MambaBlock(nn.Module):
         x, conv_next = self._conv(x, reset, conv0)
         dt, b, c = self.x_proj(x).split([self.dt_rank, self.d_state, self.d_state], dim=-1)
         y, hs = ssm(x, self.dt_proj(dt), self.A, b, c, h0, reset, self.D, z)
-        return u + self.out_proj(y), hs, conv_next
+        out = self.out_proj(y)
+        return (u + out if self.skips else out), hs, conv_next
 
 
 class Mamba(Encoder):
     """Mamba motion encoder; kwargs are conf/model/mamba.yaml (dims, `gmlp`, `dropout`, `a_init`, `scan`:
-    the selective scan of sequence mode, see `_scan_fn`)."""
+    the selective scan of sequence mode, see `_scan_fn`; `skips`: the blocks' residual and D skip)."""
 
     carries_state = True
 
     def __init__(self, obs_dim: int = 16, act_dim: int = 16, d_model: int = 16, n_blocks: int = 1, d_state: int = 4,
                  d_conv: int = 4, expand: int = 2, gmlp: bool = False, dropout: float = 0.25,
-                 a_init: Mapping | None = None, dt_rank: int | str = "auto", scan: str = "auto"):
+                 a_init: Mapping | None = None, dt_rank: int | str = "auto", scan: str = "auto", skips: bool = True):
         if scan not in SCANS:
             raise ValueError(f"scan must be one of {', '.join(SCANS)}, got {scan!r}")
         if min(d_model, n_blocks, d_state, d_conv, expand) < 1:
@@ -156,8 +163,8 @@ class Mamba(Encoder):
         super().__init__(obs_dim, act_dim)
         rank = math.ceil(d_model / 16) if dt_rank == "auto" else int(dt_rank)
         self.inp = nn.Linear(self.obs_dim, d_model)
-        self.blocks = nn.ModuleList(MambaBlock(d_model, self.d_inner, self.d_state, self.d_conv, rank, bool(gmlp), a_init)
-                                    for _ in range(self.n_blocks))
+        self.blocks = nn.ModuleList(MambaBlock(d_model, self.d_inner, self.d_state, self.d_conv, rank, bool(gmlp), a_init,
+                                               skips=skips) for _ in range(self.n_blocks))
         self.head = nn.Sequential(nn.Linear(d_model, d_model), nn.Dropout(dropout), nn.Linear(d_model, d_model),
                                   nn.Dropout(dropout), nn.Linear(d_model, self.act_dim))
         self._ssm_shape = torch.Size((self.n_blocks, self.d_inner, self.d_state))
@@ -253,7 +260,7 @@ class Mamba(Encoder):
                                         self.act_std, self.act_lo, self.act_hi))
             head = tuple(v(t) for m in self.head if isinstance(m, nn.Linear) for t in (m.weight, m.bias))
             self._np_cache = (self.float_dtype, norm[0].dtype, norm, v(self.inp.weight), v(self.inp.bias),
-                              *per_block, learned, bool(blocks[0].gmlp), head)
+                              *per_block, learned, bool(blocks[0].gmlp), 1.0 if blocks[0].skips else 0.0, head)
         return self._np_cache
 
     def _apply(self, fn, *args, **kwargs):
@@ -279,13 +286,14 @@ def _array(value: torch.Tensor, shape: tuple, dtype: torch.dtype) -> np.ndarray:
 
 @numba.njit(cache=True)
 def _fused_step(obs, reset, h_in, c_in, norm, inp_w, inp_b, in_w, conv_w, conv_b, x_w, dt_w, dt_b, a_raw, d_skip,
-                out_w, a_learned, gmlp, head, act, h_out, c_out):
+                out_w, a_learned, gmlp, residual, head, act, h_out, c_out):
     """One eval step of `Mamba` for every batch row, the physical observation to the physical action.
 
     obs [B, obs] physical; reset [B] bool; h_in / h_out [B, n_blocks, d_inner, d_state]; c_in / c_out
     [B, n_blocks, d_inner, d_conv - 1]; act [B, act] is filled (physical units, rad and N*m). `norm`:
     obs_mean, obs_std, obs_clip [1], act_mean, act_std, act_lo, act_hi. The per-block arguments are
-    tuples over the blocks (A as A_log when `a_learned`); `head`: 3 x (weight, bias). The normalisation
+    tuples over the blocks (A as A_log when `a_learned`); `residual`: 1.0 with the blocks' residual, 0.0
+    without; `head`: 3 x (weight, bias). The normalisation
     and the bounds are `Encoder`'s ops in the model's dtype; the layers accumulate in float64.
     """
     obs_mean, obs_std, obs_clip, act_mean, act_std, act_lo, act_hi = norm
@@ -353,7 +361,7 @@ def _fused_step(obs, reset, h_in, c_in, norm, inp_w, inp_b, in_w, conv_w, conv_b
                 acc = 0.0
                 for d in range(nd):
                     acc += ow[j, d] * y[d]
-                u[j] += acc
+                u[j] = residual * u[j] + acc
         _dense(w1, b1, u, v1)
         _dense(w2, b2, v1, v2)
         for o in range(act.shape[1]):  # the head's last layer in the model's dtype, then denormalize_action
