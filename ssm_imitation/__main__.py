@@ -67,8 +67,12 @@ def _key(*parts) -> str:
     return hashlib.sha256("|".join(map(str, parts)).encode()).hexdigest()[:16]
 
 
-def run(cfg: DictConfig, run_dir: Path, choices: dict, records: dict[str, str] | None = None) -> dict:
+def run(cfg: DictConfig, run_dir: Path, choices: dict, records: dict[str, str] | None = None,
+        share_from: Path | None = None) -> dict:
     """Run the configured stages into `run_dir`; returns metrics.json's content.
+
+    With `share_from` (a study's sweep folder) the train stage takes a finished training of the same
+    train key from another run folder there (`borrow_training`; metrics.json's train.borrowed_from).
 
     Nothing is written into `run_dir` until the run is accepted: the whole config passed
     `validate_config` (InvalidConfig otherwise), the folder holds no run of another training
@@ -82,6 +86,7 @@ def run(cfg: DictConfig, run_dir: Path, choices: dict, records: dict[str, str] |
     from ssm_imitation.data.atomic import atomic_write_text
     from ssm_imitation.report import update_metrics, write_report
     from ssm_imitation.train import load_policy, train, train_key
+    from ssm_imitation.train.checkpoint import borrow_training
     from ssm_imitation.train.trainer import check_lengths
 
     seed = int(cfg.seed)
@@ -110,10 +115,15 @@ def run(cfg: DictConfig, run_dir: Path, choices: dict, records: dict[str, str] |
     logger = _logger(cfg, run_dir, choices)  # after the acceptance: it makes <run>/logs
 
     if "train" in stages:
+        lender = borrow_training(run_dir, key, share_from) if share_from is not None else None
+        if lender is not None:
+            log.info("train: the same training (key %s) finished in %s; taken from there", key, lender)
         result = train(cfg.train, cfg.model, cfg.window, demos, run_dir, seed=seed, key=key, record=resolved(cfg),
                        logger=logger)
         policy = result.model
-        metrics = update_metrics(run_dir, "train", {"key": key, **result.summary()})
+        trained = metrics.get("train") or {}
+        lender = lender or (trained.get("borrowed_from") if trained.get("key") == key else None)
+        metrics = update_metrics(run_dir, "train", {"key": key, **result.summary(), "borrowed_from": lender})
     if "evaluate_offline" in stages:
         if metrics.get("offline", {}).get("key") == key:
             log.info("evaluate_offline: cached in %s", run_dir)
@@ -210,7 +220,7 @@ def _run_study_job(cfg: DictConfig, hc) -> dict:
     log.info("study %s job %d/%d: %s", cfg.study.name, index + 1, len(jobs), job.name)
     records = {f"{HYDRA_RECORDS}/config.yaml": OmegaConf.to_yaml(job_cfg),
                f"{HYDRA_RECORDS}/overrides.yaml": OmegaConf.to_yaml(overrides)}
-    return run(job_cfg, run_dir, choices, records=records)
+    return run(job_cfg, run_dir, choices, records=records, share_from=Path(hc.sweep.dir))
 
 
 def _reject(run_dir: Path, lines: list[str]) -> None:

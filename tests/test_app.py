@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+import torch
 from omegaconf import OmegaConf
 from synthetic_demos import write_synthetic_demos
 
@@ -50,6 +51,28 @@ def test_main_job_fills_the_run_folder(model, window, data_root, tmp_path):
     stamp = {p: p.stat().st_mtime_ns for p in (tmp_path / "model.safetensors", tmp_path / "figures/offline_prediction.png")}
     assert run(cfg, tmp_path, {"model": model, "a_init": "learned"})["offline"] == metrics["offline"]
     assert {p: p.stat().st_mtime_ns for p in stamp} == stamp
+
+
+def test_study_runs_of_the_same_training_train_once(data_root, tmp_path):
+    """In a study, a run whose train key a finished sibling already trained (they differ only in
+    evaluation, here the LPF) takes that training instead of training again: the same weights, and
+    metrics.json says where they came from; a run of another training trains its own."""
+    from ssm_imitation.train import load_policy
+
+    base = ["+model=lstm", f"data.root={data_root}", *TINY]
+    first = run(compose(base), tmp_path / "a", {"model": "lstm"}, share_from=tmp_path)
+    second = run(compose([*base, "evaluate.lpf_tau=0.3"]), tmp_path / "b", {"model": "lstm"}, share_from=tmp_path)
+    other = run(compose([*base, "train.lr=0.002"]), tmp_path / "c", {"model": "lstm"}, share_from=tmp_path)
+    assert first["train"]["borrowed_from"] is None and other["train"]["borrowed_from"] is None
+    assert second["train"]["borrowed_from"] == "a" and second["train"]["key"] == first["train"]["key"]
+    assert second["train"]["best_val_loss"] == first["train"]["best_val_loss"]
+    a, b = load_policy(tmp_path / "a").state_dict(), load_policy(tmp_path / "b").state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert OmegaConf.load(tmp_path / "b" / "config.yaml").evaluate.lpf_tau == 0.3  # its own record
+    assert "(trained in `a`, the same training)" in (tmp_path / "b" / "report.md").read_text()
+    assert other["train"]["best_val_loss"] != first["train"]["best_val_loss"]
+    again = run(compose([*base, "evaluate.lpf_tau=0.3"]), tmp_path / "b", {"model": "lstm"}, share_from=tmp_path)
+    assert again["train"]["borrowed_from"] == "a"  # a rerun keeps the record
 
 
 def _app(*args, cwd, env=None, timeout=120):

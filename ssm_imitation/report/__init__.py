@@ -56,7 +56,9 @@ def write_report(run_dir: str | Path, metrics: dict) -> Path:
     if "train" in metrics:
         t = metrics["train"]
         lines += ["## Training", "",
-                  f"{t['epochs']} epochs in {t['wall_s']:.1f} s; normalised MSE {t['first_train_loss']:.4f} -> "
+                  f"{t['epochs']} epochs in {t['wall_s']:.1f} s"
+                  + (f" (trained in `{t['borrowed_from']}`, the same training)" if t.get("borrowed_from") else "")
+                  + f"; normalised MSE {t['first_train_loss']:.4f} -> "
                   f"{t['final_train_loss']:.4f} (train), best validation {t['best_val_loss']:.4f} at epoch "
                   f"{t['best_epoch']}; {t['n_parameters']} parameters. Fit demos {t['fit_episodes']}, "
                   f"validation demos {t['val_episodes']}.", ""]
