@@ -1,6 +1,7 @@
 # @package _global_
 # Smoke-run scale (`scale=quick`): 5 demos (3 train, 2 test, so a std), 5 epochs, 1 closed-loop
-# trial, loop gains probed at a quarter of the steps. Everything still runs for real; about half a minute with cached demos.
+# trial, loop gains probed at a quarter of the steps. Everything still runs for real; about half a
+# minute with cached demos.
 collect:
   n_demos: 5
   n_train: 3

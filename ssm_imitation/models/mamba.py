@@ -132,9 +132,9 @@ class MambaBlock(nn.Module):
         return F.silu(y), state
 
     def forward(self, u, reset, h0, conv0, ssm=ssm_numba):
-        """u [B, T, d_model] -> (u + block(u) [B, T, d_model] (block(u) without `skips`), h trace [B, T, C, N], conv state [B, T, C, K-1]).
-        `ssm`: softplus, selective scan, D skip and gate in one numba op (`ssm_numba`), or in torch
-        ops (`ssm_torch`: any device, torch.export)."""
+        """u [B, T, d_model] -> (u + block(u) [B, T, d_model] (block(u) alone without `skips`), h trace
+        [B, T, C, N], conv state [B, T, C, K-1]). `ssm`: softplus, selective scan, D skip and gate in
+        one numba op (`ssm_numba`), or in torch ops (`ssm_torch`: any device, torch.export)."""
         xz = self.in_proj(u)
         x, z = (xz.chunk(2, dim=-1) if self.gmlp else (xz, None))
         x, conv_next = self._conv(x, reset, conv0)
@@ -163,8 +163,8 @@ class Mamba(Encoder):
         super().__init__(obs_dim, act_dim)
         rank = math.ceil(d_model / 16) if dt_rank == "auto" else int(dt_rank)
         self.inp = nn.Linear(self.obs_dim, d_model)
-        self.blocks = nn.ModuleList(MambaBlock(d_model, self.d_inner, self.d_state, self.d_conv, rank, bool(gmlp), a_init,
-                                               skips=skips) for _ in range(self.n_blocks))
+        self.blocks = nn.ModuleList(MambaBlock(d_model, self.d_inner, self.d_state, self.d_conv, rank, bool(gmlp),
+                                               a_init, skips=skips) for _ in range(self.n_blocks))
         self.head = nn.Sequential(nn.Linear(d_model, d_model), nn.Dropout(dropout), nn.Linear(d_model, d_model),
                                   nn.Dropout(dropout), nn.Linear(d_model, self.act_dim))
         self._ssm_shape = torch.Size((self.n_blocks, self.d_inner, self.d_state))
@@ -292,9 +292,9 @@ def _fused_step(obs, reset, h_in, c_in, norm, inp_w, inp_b, in_w, conv_w, conv_b
     obs [B, obs] physical; reset [B] bool; h_in / h_out [B, n_blocks, d_inner, d_state]; c_in / c_out
     [B, n_blocks, d_inner, d_conv - 1]; act [B, act] is filled (physical units, rad and N*m). `norm`:
     obs_mean, obs_std, obs_clip [1], act_mean, act_std, act_lo, act_hi. The per-block arguments are
-    tuples over the blocks (A as A_log when `a_learned`); `residual`: 1.0 with the blocks' residual, 0.0
-    without; `head`: 3 x (weight, bias). The normalisation
-    and the bounds are `Encoder`'s ops in the model's dtype; the layers accumulate in float64.
+    tuples over the blocks (A as A_log when `a_learned`); `residual`: 1.0 with the blocks' residual,
+    0.0 without; `head`: 3 x (weight, bias). The normalisation and the bounds are `Encoder`'s ops
+    in the model's dtype; the layers accumulate in float64.
     """
     obs_mean, obs_std, obs_clip, act_mean, act_std, act_lo, act_hi = norm
     clip = obs_clip[0]

@@ -149,23 +149,26 @@ def recorded_train_key(run_dir: str | Path) -> str | None:
 
 
 def borrow_training(run_dir: str | Path, key: str, root: str | Path) -> str | None:
-    """Copy into `run_dir` the finished training of train key `key` from another run folder under
-    `root` (a study's sweep folder: its runs that differ only in evaluation, an LPF or a speed-up,
-    train the same weights), so that `train` resumes it as finished instead of training again.
+    """Copy into `run_dir` the training state of a finished training of train key `key` from another
+    run folder under `root` (a study's sweep folder: its runs that differ only in evaluation, an LPF
+    or a speed-up, train the same weights), so that `train` resumes it instead of training again.
     Returns the lending folder's name, or None (`run_dir` has a training of its own, or none matches).
-    A lender is a folder whose metrics.json records a finished training of `key` beside its train state."""
+    A lender's checkpoint metadata says its training of `key` is complete."""
     import shutil
 
     run_dir, root = Path(run_dir), Path(root)
     if (run_dir / TRAIN_STATE_FILE).exists() or (run_dir / MODEL_FILE).exists() or not root.is_dir():
         return None
     for other in sorted(p for p in root.iterdir() if p.is_dir() and p.resolve() != run_dir.resolve()):
-        try:
-            trained = json.loads((other / "metrics.json").read_text()).get("train") or {}
-        except (OSError, ValueError):
+        if not (other / MODEL_FILE).is_file() or not (other / TRAIN_STATE_FILE).is_file():
             continue
-        if trained.get("key") == key and (other / TRAIN_STATE_FILE).is_file():
-            with atomic_path(run_dir / TRAIN_STATE_FILE) as tmp:
+        try:
+            with safe_open(str(other / MODEL_FILE), framework="pt") as f:
+                info = json.loads((f.metadata() or {}).get("info", "{}"))
+        except (SafetensorError, OSError, ValueError):
+            continue  # not a lender; its own run reports what is wrong with it
+        if info.get("train_key") == key and info.get("complete"):
+            with atomic_path(run_dir / TRAIN_STATE_FILE) as tmp:  # `train` checks the key it holds
                 shutil.copyfile(other / TRAIN_STATE_FILE, tmp)
             return other.name
     return None
