@@ -163,9 +163,8 @@ def borrow_training(run_dir: str | Path, key: str, root: str | Path) -> str | No
         if not (other / MODEL_FILE).is_file() or not (other / TRAIN_STATE_FILE).is_file():
             continue
         try:
-            with safe_open(str(other / MODEL_FILE), framework="pt") as f:
-                info = json.loads((f.metadata() or {}).get("info", "{}"))
-        except (SafetensorError, OSError, ValueError):
+            info = read_checkpoint(other)[2]
+        except CheckpointError:
             continue  # not a lender; its own run reports what is wrong with it
         if info.get("train_key") == key and info.get("complete"):
             with atomic_path(run_dir / TRAIN_STATE_FILE) as tmp:  # `train` checks the key it holds
