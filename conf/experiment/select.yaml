@@ -1,12 +1,11 @@
 # @package _global_
 # The selection protocol (README, "Closed-loop robustness"): every encoder gets the same budget, a
-# grid of 4 candidates over its own dropout (0, 0.25) and the shared robustness measures
-# (robust=none, all) at its paper width, on both object tasks; each candidate is judged by
-# closed-loop success on 10 *validation* trials (seeds disjoint from the test trials and the
-# demonstrations). The width (x1, x2) doubles the grid and the runtime: add `model.d_model: [16, 32]`
-# (model.hidden for the LSTM) to every block's sweep to search it too. The last block measures each
-# robustness measure alone on Mamba at the paper's configuration (its effect). 42 runs
-# (study.only=[mamba,mamba_effect] runs those blocks alone):
+# grid of 8 candidates over its own width (x1, x2: model.d_model, model.hidden for the LSTM) and
+# dropout (0, 0.25) and the shared robustness measures (robust=none, all), on both object tasks;
+# each candidate is judged by closed-loop success on 10 *validation* trials (seeds disjoint from
+# the test trials and the demonstrations). The last block measures each robustness measure alone
+# on Mamba at the paper's configuration (its effect). 74 runs (study.only=[mamba,mamba_effect]
+# runs those blocks alone):
 #   python -m ssm_imitation +experiment=select hydra/launcher=local_parallel    (or =slurm)
 #   python -m ssm_imitation.report multirun/select     (the choice per encoder and task)
 # Running it again resumes it: finished runs are not redone.
@@ -29,16 +28,16 @@ study:
   blocks:
     mamba:
       base: [+model=mamba_paper, window=w20]
-      sweep: {task: [cup_placing, case_loading], model.dropout: [0.0, 0.25], robust: [none, all]}
+      sweep: {task: [cup_placing, case_loading], model.d_model: [16, 32], model.dropout: [0.0, 0.25], robust: [none, all]}
     lstm:
       base: [+model=lstm, window=w20]
-      sweep: {task: [cup_placing, case_loading], model.dropout: [0.0, 0.25], robust: [none, all]}
+      sweep: {task: [cup_placing, case_loading], model.hidden: [50, 100], model.dropout: [0.0, 0.25], robust: [none, all]}
     transformer_full:
       base: [+model=transformer, window=full, evaluate.lpf_tau=0.3]
-      sweep: {task: [cup_placing, case_loading], model.dropout: [0.0, 0.25], robust: [none, all]}
+      sweep: {task: [cup_placing, case_loading], model.d_model: [32, 64], model.dropout: [0.0, 0.25], robust: [none, all]}
     transformer_w20:
       base: [+model=transformer, window=w20, evaluate.lpf_tau=0.3]
-      sweep: {task: [cup_placing, case_loading], model.dropout: [0.0, 0.25], robust: [none, all]}
+      sweep: {task: [cup_placing, case_loading], model.d_model: [32, 64], model.dropout: [0.0, 0.25], robust: [none, all]}
     mamba_effect:
       base: [+model=mamba_paper, window=w20]
       sweep: {task: [cup_placing, case_loading], robust: [noise, bound, dropout, dart, feedback]}
