@@ -1,9 +1,10 @@
 # @package _global_
 # Table II row: lstm, the configuration the selection protocol chose (+experiment=select; README,
-# "Closed-loop robustness"): dropout 0.25, robust=all.
+# "Closed-loop robustness"): hidden 100, dropout 0.25, robust=all.
 defaults:
   - /model: lstm
   - override /window: w20
   - override /robust: all
 model:
+  hidden: 100
   dropout: 0.25
