@@ -20,7 +20,6 @@ hydra:
 evaluate:
   split: validation
   trials: 10
-  stability_every: 40  # loop gains every 4 s of demo: they serve the effect table, not the choice (a Transformer's probe point ~1-2.5 s)
 study:
   name: select
   job: null
