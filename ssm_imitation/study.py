@@ -11,6 +11,11 @@ A study is the `study` node of an experiment config (conf/experiment/<name>.yaml
         mamba:
           base: [+model=mamba, window=w20]
           sweep: {task: [cup_placing, case_loading], model.dropout: [0.0, 0.25]}
+          probe: {model.dropout: [0.25]}  # optional: only these jobs probe the loop gains
+
+`probe` (optional) names swept values: the block's jobs that have them probe the closed loop's
+gains, as every closed-loop evaluation does; the others skip the probes
+(`evaluate.stability_every=null`): for a study that reads the gains of some runs only.
 
 Blocks are a mapping, so an experiment can take another's with its defaults list and add its
 own. `study_jobs(study)` lists the jobs in a fixed order as (name, overrides); the name (the
@@ -64,10 +69,16 @@ def block_jobs(blocks: Mapping, only: Sequence[str] | None = None, study: str | 
             continue
         base = list((spec or {}).get("base") or [])
         sweep = dict((spec or {}).get("sweep") or {})
+        probe = {k: {_value(v) for v in vals} for k, vals in dict((spec or {}).get("probe") or {}).items()}
+        if set(probe) - set(sweep):
+            raise ConfigError(f"study {study!r}, block {block!r}: probe names {sorted(set(probe) - set(sweep))}, "
+                              f"which the block does not sweep ({sorted(sweep)})")
         for values in itertools.product(*[list(v) for v in sweep.values()]) if sweep else [()]:
-            pairs = list(zip(sweep, values))
-            name = "-".join([block, *(f"{_short(k)}={_value(v)}" for k, v in pairs)])
-            jobs.append(Job(name, tuple(base + [f"{k}={_value(v)}" for k, v in pairs])))
+            pairs = [(k, _value(v)) for k, v in zip(sweep, values)]
+            name = "-".join([block, *(f"{_short(k)}={v}" for k, v in pairs)])
+            unprobed = any(v not in probe[k] for k, v in pairs if k in probe)
+            jobs.append(Job(name, tuple(base + [f"{k}={v}" for k, v in pairs]
+                                        + (["evaluate.stability_every=null"] if unprobed else []))))
     names = [j.name for j in jobs]
     if len(set(names)) != len(names):
         dup = sorted({n for n in names if names.count(n) > 1})

@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 import torch
 from omegaconf import OmegaConf
+from interrupt import interruptible_popen
 from synthetic_demos import write_synthetic_demos
 
 from ssm_imitation.__main__ import run
@@ -137,10 +138,10 @@ def test_evaluating_a_folder_without_a_checkpoint_writes_no_record(data_root, tm
 
 def test_ctrl_c_during_training_prints_the_resume_line(data_root, tmp_path):
     run_dir = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "ssm_imitation", "+model=lstm", f"data.root={data_root}", *TINY,
-                             "train.epochs=100000", "train.checkpoint_every=1", f"hydra.run.dir={run_dir}"],
-                            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "PYTHONPATH": str(ROOT)})
+    proc = interruptible_popen([sys.executable, "-m", "ssm_imitation", "+model=lstm", f"data.root={data_root}", *TINY,
+                                "train.epochs=100000", "train.checkpoint_every=1", f"hydra.run.dir={run_dir}"],
+                               cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               env={**os.environ, "PYTHONPATH": str(ROOT)})
     try:
         deadline = time.monotonic() + 120
         while not (run_dir / "train_state.pt").is_file() and time.monotonic() < deadline and proc.poll() is None:

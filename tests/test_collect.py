@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from interrupt import interruptible_popen
 from omegaconf import OmegaConf
 
 from ssm_imitation.config import compose, conf_dir
@@ -282,7 +283,7 @@ def test_ctrl_c_keeps_the_finished_demos_and_says_how_to_resume(tmp_path):
     cfg = tiny_cfg(tmp_path)
     folder = demo_folder(cfg.data.root, cfg.task, cfg.collect, cfg.bilateral, seed=int(cfg.seed))
     cmd = [sys.executable, "-m", "ssm_imitation.collect", *TINY, f"data.root={tmp_path}", "hydra.run.dir=" + str(tmp_path / "run")]
-    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = interruptible_popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 90
         while not (folder / "episodes" / "000000").is_dir() and proc.poll() is None and time.monotonic() < deadline:

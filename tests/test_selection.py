@@ -7,14 +7,17 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
 import yaml
 
+from ssm_imitation.config import compose
 from ssm_imitation.report.selection import choices, write_selection_report
 from ssm_imitation.report.study_runs import load_runs
+from ssm_imitation.study import study_jobs
 
 
 def _run(sweep: Path, name: str, overrides: list[str], task: str, successes: int, val_loss: float,
-         split: str = "validation") -> None:
+         split: str = "validation", radius: float | None = None) -> None:
     folder = sweep / name
     (folder / ".hydra").mkdir(parents=True)
     (folder / ".hydra" / "overrides.yaml").write_text(yaml.safe_dump([f"task={task}", *overrides]))
@@ -22,7 +25,8 @@ def _run(sweep: Path, name: str, overrides: list[str], task: str, successes: int
                                                         "study": {"name": "select"}}))
     (folder / "metrics.json").write_text(json.dumps({
         "train": {"best_val_loss": val_loss},
-        "online": {"split": split, "successes": successes, "trials": 10}}))
+        "online": {"split": split, "successes": successes, "trials": 10,
+                   "stability": None if radius is None else {"spectral_radius_median": radius}}}))
 
 
 def _candidates(sweep: Path, results: dict[str, tuple], split: str = "validation") -> None:
@@ -51,3 +55,38 @@ def test_test_trials_are_never_read(tmp_path):
     # the other candidate's test-trial results would win if they were read
     _candidates(tmp_path, {"0.25/all": {"cup_placing": (10, 0.3), "case_loading": (10, 0.3)}}, split="test")
     assert choices(load_runs(tmp_path))["mamba"]["chosen"] == ("model.dropout=0.0", "robust=none")
+
+
+def test_the_effect_table_reads_the_x1_width_at_the_paper_dropout(tmp_path):
+    """x1 is the smallest width the block sweeps; the x2 runs and the dropout-0 runs stay out."""
+    for width, dropout, radius in ((16, 0.25, 1.11), (32, 0.25, 1.22), (16, 0.0, 1.33)):
+        for task in ("cup_placing", "case_loading"):
+            _run(tmp_path, f"mamba-task={task}-d_model={width}-dropout={dropout}-robust=none",
+                 [f"model.d_model={width}", f"model.dropout={dropout}", "robust=none"], task, 0, 0.2, radius=radius)
+    text = write_selection_report(tmp_path).read_text()
+    assert "| mamba | none | 0/10 | 0/10 | 1.11 / 1.11 |" in text
+    assert "1.22" not in text and "1.33" not in text
+
+
+def test_the_selection_probes_exactly_the_runs_its_effect_table_reads(tmp_path):
+    """select.yaml's `probe` and the report's rule agree: every effect-table cell has its loop
+    gains, and no run outside the table pays for the probes."""
+    jobs = study_jobs(compose(["+experiment=select"]).study)
+    for job in jobs:
+        probed = "evaluate.stability_every=null" not in job.overrides
+        task = dict(o.split("=", 1) for o in job.overrides)["task"]
+        _run(tmp_path, job.name, [o for o in job.overrides if not o.startswith("task=")], task, 0, 0.2,
+             radius=1.5 if probed else None)
+    rows = [line for line in write_selection_report(tmp_path).read_text().splitlines()
+            if line.startswith(("| mamba |", "| lstm |", "| transformer"))]
+    assert len(rows) == 13 and all(line.count("1.50 / 1.50") == 1 for line in rows), rows
+    assert sum("evaluate.stability_every=null" not in j.overrides for j in jobs) == 13 * 2
+
+
+def test_a_probe_on_a_value_the_block_does_not_sweep_is_refused():
+    from ssm_imitation.errors import ConfigError
+    from ssm_imitation.study import block_jobs
+
+    block = {"base": [], "sweep": {"task": ["cup_placing"]}, "probe": {"model.dropout": [0.25]}}
+    with pytest.raises(ConfigError, match=r"block 'b': probe names \['model.dropout'\], which the block does not sweep"):
+        block_jobs({"b": block}, study="s")

@@ -87,3 +87,18 @@ def test_arnoldi_gives_the_dense_radius():
         dense = _radius_at(policy, enc, base, keys, h_obs, 1e-3, dense_max=10**6)
         arnoldi = _radius_at(policy, enc, base, keys, h_obs, 1e-3, dense_max=0)
     assert dense > 0 and arnoldi == pytest.approx(dense, rel=1e-3)
+
+
+def test_the_online_stage_probes_unless_stability_every_is_null():
+    """evaluate.stability_every=null (a study's unprobed runs) records no loop gains; a spacing does."""
+    from ssm_imitation.evaluate.online import _stability
+    from ssm_imitation.keys import OBSERVATION
+
+    class Demos:
+        def episodes(self, split):
+            return [{OBSERVATION: torch.as_tensor(x)} for x in _inputs(30)]
+
+    enc = Linear(np.full(16, 0.5)).eval()
+    assert _stability(make_policy(enc), enc, Demos(), ["pos", "torque"], None) is None
+    probed = _stability(make_policy(enc), enc, Demos(), ["pos", "torque"], 20)
+    assert probed["points"] == 1 and probed["spectral_radius_median"] == pytest.approx(0.5, rel=1e-4)

@@ -11,7 +11,7 @@ hf_cutoff_hz: 2.0      # smoothness: arm-joint motion above this frequency (Hz, 
                        # variance and < 1.5 mrad RMS (one encoder count), so motion above 2 Hz (up to the 5 Hz
                        # Nyquist of 100 ms) is step-to-step vibration, not task motion. Scaled by the speed-up at
                        # a faster evaluate.control_period (8 Hz at 25 ms, whose Nyquist is 20 Hz).
-stability_every: 10    # loop gains (summary.json "stability"): probed at every this many steps of the first 2 test demos
+stability_every: 10    # loop gains (summary.json "stability"): probed at every this many steps of the first 2 test demos; null = none
 video: false           # also write an MP4 of the first trial, one frame per control period (offscreen, MUJOCO_GL=egl)
 video_camera: sideview # robosuite camera of the video (frontview, agentview, sideview, birdview)
 # --- the control-PC link (evaluate/link.py): the evaluation plays the control PC

@@ -4,8 +4,9 @@
 # dropout (0, 0.25) and the shared robustness measures (robust=none, all), on both object tasks;
 # each candidate is judged by closed-loop success on 10 *validation* trials (seeds disjoint from
 # the test trials and the demonstrations). The last block measures each robustness measure alone
-# on Mamba at the paper's configuration (its effect). 74 runs (study.only=[mamba,mamba_effect]
-# runs those blocks alone):
+# on Mamba at the paper's configuration (its effect). The effect table reads the loop gains of
+# that block and of each grid's runs at the paper's width and dropout (`probe`); the other runs
+# skip the probes. 74 runs (study.only=[mamba,mamba_effect] runs those blocks alone):
 #   python -m ssm_imitation +experiment=select hydra/launcher=local_parallel    (or =slurm)
 #   python -m ssm_imitation.report multirun/select     (the choice per encoder and task)
 # Running it again resumes it: finished runs are not redone.
@@ -29,15 +30,19 @@ study:
     mamba:
       base: [+model=mamba_paper, window=w20]
       sweep: {task: [cup_placing, case_loading], model.d_model: [16, 32], model.dropout: [0.0, 0.25], robust: [none, all]}
+      probe: {model.d_model: [16], model.dropout: [0.25]}
     lstm:
       base: [+model=lstm, window=w20]
       sweep: {task: [cup_placing, case_loading], model.hidden: [50, 100], model.dropout: [0.0, 0.25], robust: [none, all]}
+      probe: {model.hidden: [50], model.dropout: [0.25]}
     transformer_full:
       base: [+model=transformer, window=full, evaluate.lpf_tau=0.3]
       sweep: {task: [cup_placing, case_loading], model.d_model: [32, 64], model.dropout: [0.0, 0.25], robust: [none, all]}
+      probe: {model.d_model: [32], model.dropout: [0.25]}
     transformer_w20:
       base: [+model=transformer, window=w20, evaluate.lpf_tau=0.3]
       sweep: {task: [cup_placing, case_loading], model.d_model: [32, 64], model.dropout: [0.0, 0.25], robust: [none, all]}
+      probe: {model.d_model: [32], model.dropout: [0.25]}
     mamba_effect:
       base: [+model=mamba_paper, window=w20]
       sweep: {task: [cup_placing, case_loading], robust: [noise, bound, dropout, dart, feedback]}

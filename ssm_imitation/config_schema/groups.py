@@ -245,7 +245,7 @@ class Evaluate(Group):
     lpf_tau: Positive | None  # s; null = off
     batch: Count
     hf_cutoff_hz: Positive
-    stability_every: Count  # demo steps between the loop-gain probes
+    stability_every: Count | None  # demo steps between the loop-gain probes; null = no probes
     video: bool
     video_camera: Literal[CAMERAS]
     link: Literal["inprocess", "udp"]  # where the policy runs: in this process, or behind the UDP link
@@ -366,6 +366,7 @@ TASKS = {"UpDownRepetitive": Task, "UpDownTwice": Task, "CupPlacing": CupPlacing
 class StudyBlock(Group):
     base: list[str] = []  # Hydra overrides of every run of the block
     sweep: dict[str, list] = {}  # key -> values: every combination is a run
+    probe: dict[str, list] = {}  # swept key -> values: only the runs with them probe the loop gains; {} = every run
 
 
 class Study(Group):

@@ -286,10 +286,11 @@ def _envelope(demos, obs_signals: Sequence[str], period_s: float) -> Envelope | 
 STABILITY_DEMOS = 2  # test demos the loop gains are probed along (evaluate.stability)
 
 
-def _stability(policy, encoder, demos, obs_signals: Sequence[str], every: int) -> dict | None:
+def _stability(policy, encoder, demos, obs_signals: Sequence[str], every: int | None) -> dict | None:
     """The closed loop's gains along the first test demos, probed every `every` steps
-    (`evaluate.stability.loop_gains`); None without demos or for another observation than [pos, torque]."""
-    if demos is None or list(obs_signals) != ["pos", "torque"] or not hasattr(encoder, "obs_std"):
+    (`evaluate.stability.loop_gains`); None for `every` None, without demos, or for another
+    observation than [pos, torque]."""
+    if every is None or demos is None or list(obs_signals) != ["pos", "torque"] or not hasattr(encoder, "obs_std"):
         return None  # (a policy that is not an Encoder: no normalisation to scale the probes)
     from ssm_imitation.evaluate.stability import loop_gains
 
@@ -378,7 +379,7 @@ def evaluate_online(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cf
 
     envelope = _envelope(demos, obs_signals, period)
     model_share = policy.seconds / run_s
-    stability = _stability(policy, encoder, demos, obs_signals, int(ev.stability_every))
+    stability = _stability(policy, encoder, demos, obs_signals, ev.stability_every)
     records = [trial_record(t, period, cutoff, demos_pos, updown, n_cycles, envelope) for t in trials]
     summary = {"task": str(task_cfg.name), "label": label, "split": str(ev.split), "control_period": period,
                "lpf_tau": ev.lpf_tau, "reference": str(bilateral_cfg.policy_reference), **summarize(records, cutoff),

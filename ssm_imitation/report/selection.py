@@ -77,7 +77,8 @@ def write_selection_report(sweep_dir: str | Path) -> Path:
         if not c["complete"]:
             lines.append("\n(some candidates lack a task: the study has not finished)")
         lines.append("")
-    effects = [r for r in runs if (r.block.endswith("_effect") or (r.block in ENCODERS and _is_paper_width(r)))
+    x1 = _x1_widths(runs)
+    effects = [r for r in runs if (r.block.endswith("_effect") or (r.block in ENCODERS and _is_paper_width(r, x1)))
                and (r.metrics.get("online") or {}).get("successes") is not None]
     if effects:
         lines += ["## Each robustness measure alone", "",
@@ -103,10 +104,15 @@ def write_selection_report(sweep_dir: str | Path) -> Path:
     return atomic_write_text(sweep_dir / "report" / "selection.md", "\n".join(lines) + "\n")
 
 
-PAPER_WIDTH = {"mamba": "16", "lstm": "50", "transformer_full": "32", "transformer_w20": "32"}
+def _x1_widths(runs: list[StudyRun]) -> dict[str, str]:
+    """Each encoder block's x1 width, the smallest its grid sweeps (the grid's x1 is the paper's width)."""
+    swept: dict[str, set[int]] = defaultdict(set)
+    for r in runs:
+        if r.block in ENCODERS and r.override(WIDTH[r.block]) is not None:
+            swept[r.block].add(int(r.override(WIDTH[r.block])))
+    return {enc: str(min(widths)) for enc, widths in swept.items()}
 
 
-def _is_paper_width(r: StudyRun) -> bool:
-    """A grid run at the paper's width (not overridden, or overridden to it) and dropout 0.25."""
-    enc = r.block
-    return r.override(WIDTH[enc]) in (None, PAPER_WIDTH[enc]) and r.override("model.dropout") == "0.25"
+def _is_paper_width(r: StudyRun, x1: dict[str, str]) -> bool:
+    """A grid run at the paper's width (not overridden, or overridden to its block's x1) and dropout 0.25."""
+    return r.override(WIDTH[r.block]) in (None, x1.get(r.block)) and r.override("model.dropout") == "0.25"
