@@ -126,6 +126,9 @@ def test_round_trip_keeps_episodes_meta_and_seeded_split(tmp_path, cfg, finished
         assert (ep == make_episode(i, length_of(i), seed=i)).all()
     m = demos.meta
     assert m["rates"] == {"sim_dt": 0.002, "control_period": 0.1}
+    import mujoco
+
+    assert m["software"]["mujoco"] == mujoco.__version__ and set(m["software"]) >= {"robosuite", "numpy", "torch"}
     assert [e["attempts"] for e in m["episodes"]] == [info_of(i)["attempts"] for i in range(N_DEMOS)]
     assert all(e["success"] for e in m["episodes"]) and m["objects"] == [OBJECT]
     train, test = demos.indices("train"), demos.indices("test")
@@ -268,6 +271,9 @@ def test_resume_with_other_metadata_and_early_finalize_are_rejected(tmp_path, cf
     collect(folder, cfg, indices=[0, 2])
     with pytest.raises(DatasetError, match=r"differs at \['seed'\]"):
         EpisodeWriter(folder, meta_of(cfg, seed=1))
+    other_mujoco = {**meta_of(cfg), "software": {**meta_of(cfg)["software"], "mujoco": "0.0.1"}}
+    with pytest.raises(DatasetError, match=r"differs at \['software.mujoco'\]"):  # another physics
+        EpisodeWriter(folder, other_mujoco)
     with EpisodeWriter(folder, meta_of(cfg)) as writer:  # the refused writer released the folder
         assert writer.done_indices() == [0, 2]
     with pytest.raises(DatasetError, match="closed"):

@@ -99,12 +99,24 @@ def demo_folder(data_root, task_cfg, collect_cfg, bilateral_cfg, *, seed: int | 
     return Path(str(data_root)).expanduser() / f"{task['name']}-{digest}"
 
 
+SOFTWARE = ("mujoco", "robosuite", "numpy", "numba", "torch")  # what a set's physics and recording depend on
+
+
+def software_versions() -> dict[str, str]:
+    """The installed versions of `SOFTWARE` (another MuJoCo gives other demonstrations)."""
+    from importlib.metadata import version
+
+    return {name: version(name) for name in SOFTWARE}
+
+
 def collection_meta(task_cfg, collect_cfg, bilateral_cfg, *, seed: int, sim_dt: float) -> dict:
-    """The collection metadata for `EpisodeWriter`: configs, root seed, rates (sim_dt, control period in s)."""
+    """The collection metadata for `EpisodeWriter`: configs, root seed, rates (sim_dt, control period
+    in s) and the versions of the libraries it was collected with (a resume must have the same)."""
     task = _plain(task_cfg)
     return {"schema_version": SCHEMA_VERSION, "task": task, "collect": _plain(collect_cfg),
             "bilateral": _plain(bilateral_cfg), "seed": int(seed),
-            "rates": {"sim_dt": float(sim_dt), "control_period": float(task["control_period"])}}
+            "rates": {"sim_dt": float(sim_dt), "control_period": float(task["control_period"])},
+            "software": software_versions()}
 
 
 def _check_collection_meta(meta: Mapping) -> None:
