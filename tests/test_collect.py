@@ -83,7 +83,9 @@ def _operator_cfg():
     return compose([]).collect.operator
 
 
-def _operator(task: str, seed: int = 0, anchors=None, touch=None):
+def _operator(task: str, seed: int = 0, anchors=None, touch=None, **settings_changes):
+    import dataclasses
+
     from ssm_imitation.teleop.session import SITE
     from ssm_imitation.robot.leader import AXIS_JOINTS, LeaderArm
     from ssm_imitation.robot.crane_x7 import INIT_ARM_QPOS, INIT_FINGER
@@ -92,7 +94,7 @@ def _operator(task: str, seed: int = 0, anchors=None, touch=None):
 
     leader = LeaderArm()
     q0 = np.r_[INIT_ARM_QPOS, INIT_FINGER]
-    settings = OperatorSettings.from_cfg(_operator_cfg())
+    settings = dataclasses.replace(OperatorSettings.from_cfg(_operator_cfg()), **settings_changes)
     axis_qpos = np.array([leader.model.joint(j).qposadr[0] for j in AXIS_JOINTS])
     op = Operator(load_plan(task), leader.model, np.random.default_rng(seed), settings=settings, site=SITE,
                   axis_qpos=axis_qpos, q0=q0, anchors=anchors or {}, touch=touch, dt=leader.dt)
@@ -109,6 +111,43 @@ def _follow(op, q0, until, dt=0.002, stuck_in=None):
         names.append(op.segment)
         t += dt
     return q, names
+
+
+def test_pushes_on_the_follower_leave_the_hand_and_act_on_the_follower():
+    """`perturbation.target: follower`: the same pushes as on the hand (same seed), but the hand's
+    torque is the unpushed one and `follower_push` carries each push while it lasts, then zero;
+    `LeaderReference` writes it into the follower's external torque every step."""
+    from ssm_imitation.control.reference import LeaderReference
+
+    pushes = dict(perturbation_rate_hz=20.0, perturbation_s=0.02)
+    hand, q0 = _operator("up_down_twice", seed=1, perturbation_target="hand", **pushes)
+    foll, _ = _operator("up_down_twice", seed=1, perturbation_target="follower", **pushes)
+    q, pushed, released = q0.copy(), 0, 0
+    for k in range(1500):
+        t = k * hand.dt
+        tau_h = hand.torque(t, q, np.zeros(8)).copy()
+        tau_f = foll.torque(t, q, np.zeros(8)).copy()
+        np.testing.assert_allclose(tau_h - tau_f, foll.follower_push, atol=1e-12)
+        pushed += bool(foll.follower_push.any())
+        released += bool(pushed and not foll.follower_push.any())
+        q = hand._q[min(int((t - hand._t0) / hand.dt + 0.5), hand._n - 1)].copy()
+    assert pushed >= 10 and released >= 10  # pushes came and went
+    assert not hand.follower_push.any()  # on the hand, nothing reaches the follower
+
+    class Bare:  # a leader that only records its steps
+        q = qd = np.zeros(8)
+        dt = 0.002
+
+        def step(self, tau_ext):
+            pass
+
+    external, dofs = np.zeros(12), np.arange(2, 10)
+    ref = LeaderReference(Bare(), foll, follower_external=(external, dofs))
+    assert foll._push.any()
+    foll._push_left = 1  # the push lasts this step: torque() keeps it, the reference writes it
+    ref.advance(0.0)
+    np.testing.assert_array_equal(external[dofs], foll._push)
+    assert not external[:2].any() and not external[10:].any()
 
 
 def test_joint_reference_follows_the_cartesian_plan():

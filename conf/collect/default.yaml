@@ -34,10 +34,12 @@ operator:
     path_scale: 1.0        # multiplier on the plans' jitter_m (per-target offset bound, m; it also moves the grasp point)
     pause_prob: 0.25       # chance of a hesitation before each segment
     pause_s: [0.2, 0.5]    # s, length of a hesitation or of the pause after yielding (uniform)
-    perturbation:          # brief pushes on the hand that the person corrects (demonstrations with recoveries)
+    perturbation:          # brief pushes that the person corrects (demonstrations with recoveries)
       rate_hz: 0.0         # expected pushes per second of free-space motion; 0 = off
       torque_nm: [0.6, 1.0, 0.6, 0.6, 0.2, 0.2, 0.2, 0.0]  # N*m, peak push per axis
       duration_s: 0.15     # s
+      target: hand         # hand: on the person's hand (the leader; the push is in the labels);
+                           #   follower: on the follower arm, which the person feels and corrects (DART proper)
   contact:                 # yielding to the felt contact
     deviation_m: 0.005     # m, site deviation from the reference felt as an obstacle
     dwell_s: 0.03          # s, how long it must last

@@ -153,6 +153,7 @@ class Perturbation(Group):
     rate_hz: NonNegative  # pushes per second of free-space motion; 0 = off
     torque_nm: Axes  # N*m, peak push per axis
     duration_s: Positive
+    target: Literal["hand", "follower"] = "hand"  # the operator's hand (the leader) or the follower arm
 
 
 class Variation(Group):

@@ -39,14 +39,22 @@ class Operator(Protocol):
 
 class LeaderReference:
     """Teleoperation: every 2 ms the operator's torque plus the bilateral torque drive the leader,
-    which is stepped in lockstep with the follower."""
+    which is stepped in lockstep with the follower.
 
-    def __init__(self, leader: Leader, operator: Operator):
+    Args: `follower_external`, optional (array, index): every 2 ms `array[index] =
+    operator.follower_push` (N*m, [8]), an external torque on the follower's axes (the follower
+    data's `qfrc_applied` at its axes' dofs), for pushes on the follower arm.
+    """
+
+    def __init__(self, leader: Leader, operator: Operator, follower_external: tuple[np.ndarray, np.ndarray] | None = None):
         if not callable(getattr(operator, "torque", None)):
             raise TypeError(f"operator must have torque(t, q, qd) -> [8] N*m, got {type(operator).__name__}")
+        if follower_external is not None and not hasattr(operator, "follower_push"):
+            raise TypeError(f"follower_external needs an operator with follower_push ([8] N*m), got {type(operator).__name__}")
         self.leader = leader
         self.operator = operator
         self.operator_torque = np.zeros(N_AXES)  # N*m, the last torque applied by the operator
+        self._follower_external = follower_external
 
     def reset(self, q0: np.ndarray) -> None:
         """Leader at rest at the follower's pose `q0` (rad, [8])."""
@@ -62,6 +70,9 @@ class LeaderReference:
         tau = self.operator.torque(t, self.leader.q, self.leader.qd)
         self.operator_torque[:] = tau
         self.leader.step(self.operator_torque)
+        if self._follower_external is not None:
+            array, index = self._follower_external
+            array[index] = self.operator.follower_push
 
 
 class PolicyReference:

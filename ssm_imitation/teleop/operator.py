@@ -26,8 +26,11 @@ joint-space impedance, as a hand holding the arm does:
   warped so the peak speed comes earlier or later, `profile_skew`); the path (a sideways bow of up
   to `path_bow_m` mid-reach, and the plan's per-target `jitter_m`, which also moves the grasp
   point); pauses and hesitations between segments (`pause_prob`, `pause_s`); the grip moment.
-  Optional perturbations (`perturbation.rate_hz` > 0): a brief push on the hand in free space that
-  the person's impedance corrects (demonstrations that contain recoveries, as in DART).
+  Optional perturbations (`perturbation.rate_hz` > 0): a brief push in free space, on the hand
+  (`target: hand`; the person's impedance corrects it, and the leader's angles, the labels, carry the
+  push) or on the follower arm (`target: follower`, `follower_push`; the person feels it through the
+  bilateral coupling and holds the leader on the plan, so the labels carry the correction: DART,
+  noise in the executed arm with the demonstrator's corrective labels).
 * What the person knows (the information rule): the nominal scene (the env's `anchors()`: where
   things are meant to be), the leader arm it holds (angles, rates: its own hand), and, at a felt
   contact, which side of the target fixture the held object touched and whether it rests on the
@@ -118,6 +121,7 @@ class OperatorSettings:
     perturbation_rate_hz: float  # expected pushes per second in free-space segments (0 = off)
     perturbation_nm: np.ndarray  # [8] N*m, peak torque of a push per axis
     perturbation_s: float  # s, duration of a push
+    perturbation_target: str  # "hand" (the leader) or "follower" (the follower arm: `Operator.follower_push`)
     deviation_m: float  # m, site deviation felt as contact
     dwell_s: float  # s, how long the deviation must last
     backoff_m: float  # m, upward back-off before a realigned retry
@@ -148,6 +152,7 @@ class OperatorSettings:
             perturbation_rate_hz=float(p.rate_hz),
             perturbation_nm=_axes(p.torque_nm, "variation.perturbation.torque_nm"),
             perturbation_s=float(p.duration_s),
+            perturbation_target=str(p.target),
             deviation_m=float(c.deviation_m),
             dwell_s=float(c.dwell_s),
             backoff_m=float(c.backoff_m),
@@ -257,6 +262,7 @@ class Operator:
         self._monitor_every = max(1, int(round(0.01 / self.dt)))  # check contact every 10 ms
         self._push = np.zeros(N_AXES)  # N*m, the current perturbation (zero when none)
         self._push_left = 0  # 2 ms steps the current perturbation still lasts
+        self.follower_push = np.zeros(N_AXES)  # N*m, the push on the follower's axes now (`perturbation.target: follower`)
         self._last_shift: np.ndarray | None = None  # m, the last realignment shift (homing in on the opening)
         self._calls = 0
         self._t_origin: float | None = None  # time (s) of the first call: the plan starts there
@@ -373,8 +379,13 @@ class Operator:
         _impedance(self._tau, self._integral, self._q[i], self._qd[i], self._tau_ff[i], q, qd, self.s.stiffness,
                    self.s.damping, self._ki_dt, self.s.integral_max, self.s.max_torque, grip)
         if self._push_left > 0:
-            self._tau += self._push
+            if self.s.perturbation_target == "hand":
+                self._tau += self._push
+            else:
+                self.follower_push[:] = self._push
             self._push_left -= 1
+        elif self.follower_push.any():
+            self.follower_push[:] = 0.0
         return self._tau
 
     @property

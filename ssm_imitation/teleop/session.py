@@ -81,6 +81,7 @@ class Teleoperation:
             raise ValueError(f"the env steps {self.env.sim.model.opt.timestep} s, the collector records at {SIM_DT} s")
         self.leader = LeaderArm(like=raw_model(self.env.sim))
         self._axis_qpos = np.array([self.env.sim.model.get_joint_qpos_addr(j) for j in AXIS_JOINTS])
+        self._axis_dofs = np.array([self.env.sim.model.get_joint_qvel_addr(j) for j in AXIS_JOINTS])
         self._leader_axis_qpos = np.array([self.leader.model.joint(j).qposadr[0] for j in AXIS_JOINTS])
         self._leader_base = self.leader.model.body(BASE_BODY).id
         self._reference_cls = LeaderReference
@@ -128,7 +129,8 @@ class Teleoperation:
             dt=SIM_DT, force_gain=self.force_gain,
         )
         ctrl = env.robots[0].composite_controller
-        ctrl.set_reference(self._reference_cls(self.leader, operator))
+        external = (env.sim.data.qfrc_applied, self._axis_dofs) if self.settings.perturbation_target == "follower" else None
+        ctrl.set_reference(self._reference_cls(self.leader, operator, follower_external=external))
         ctrl.sync()  # the new law starts at the reset state: signals valid at t = 0
         n = self.max_steps + 1
         rec = {(side, s): np.zeros((n, N_AXES), np.float32) for side in (FOLLOWER, LEADER) for s in SIGNALS}
