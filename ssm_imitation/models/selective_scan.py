@@ -10,7 +10,8 @@ This is the exact ZOH of the paper, not Mamba's Euler shortcut Bbar = delta * B.
 (is_init) zeroes the carried state before step t, so one call can hold several episodes.
 expm1(delta A) is evaluated by torch (SIMD); the forward and backward recursions are each one
 compiled loop over time without transcendental functions, parallel over the batch (numba
-`prange`, as many threads as torch), accumulating in float64.
+`prange`, as many threads as torch), computing in the inputs' dtype (float32 in training: twice
+the SIMD width of float64; every constant is cast to it so nothing widens).
 
 `ssm_numba` is a Mamba block's whole SSM in one such op (softplus of delta, scan, D skip, gate
 SiLU(z); the transcendental functions in torch). `selective_scan_torch` / `ssm_torch` are the same
@@ -45,14 +46,15 @@ def _scan_fwd(x, inv_a, bm, cm, h0, reset, em1, d_skip, gate, gated, y, hs):
     y = (C . h + d_skip * x) * (gate [B,T,D] when `gated`)."""
     nb, nt, nd = x.shape
     ns = inv_a.shape[0]
+    zero, one = x.dtype.type(0.0), x.dtype.type(1.0)
     for b in numba.prange(nb):
-        h = np.empty((ns, nd))
-        yacc = np.empty(nd)
+        h = np.empty((ns, nd), x.dtype)
+        yacc = np.empty(nd, x.dtype)
         for n in range(ns):
             for d in range(nd):
                 h[n, d] = h0[b, n, d]
         for t in range(nt):
-            keep = 0.0 if reset[b, t] else 1.0
+            keep = zero if reset[b, t] else one
             for d in range(nd):
                 yacc[d] = d_skip[d] * x[b, t, d]
             for n in range(ns):
@@ -60,7 +62,7 @@ def _scan_fwd(x, inv_a, bm, cm, h0, reset, em1, d_skip, gate, gated, y, hs):
                 cn = cm[b, t, n]
                 for d in range(nd):
                     e = em1[b, t, n, d]
-                    hn = (e + 1.0) * h[n, d] * keep + e * inv_a[n, d] * bn * x[b, t, d]
+                    hn = (e + one) * h[n, d] * keep + e * inv_a[n, d] * bn * x[b, t, d]
                     h[n, d] = hn
                     hs[b, t, n, d] = hn
                     yacc[d] += cn * hn
@@ -79,16 +81,19 @@ def _scan_bwd(x, delta, a, inv_a, bm, cm, h0, reset, em1, hs, dy, dhs, has_dhs, 
     dk/ddelta = exp(z), dk/dA = delta^2 phi'(z), dAbar/ddelta = A exp(z), dAbar/dA = delta exp(z)."""
     nb, nt, nd = x.shape
     ns = a.shape[0]
+    f = x.dtype.type
+    zero, one, small = f(0.0), f(1.0), f(_SMALL_D)
+    c2, c3, c8, c30, c144, c840 = f(0.5), f(1.0 / 3.0), f(1.0 / 8.0), f(1.0 / 30.0), f(1.0 / 144.0), f(1.0 / 840.0)
     for b in numba.prange(nb):
-        g = np.zeros((ns, nd))  # dL/dh_t flowing back from step t + 1
-        da_acc = np.zeros((ns, nd))
-        dd_acc = np.zeros(nd)
-        gx = np.empty(nd)
-        gdt = np.empty(nd)
-        gy = np.empty(nd)  # dL/d(C . h + d_skip x)
-        ysc = np.empty(nd)  # C . h (for the gate's gradient)
+        g = np.zeros((ns, nd), x.dtype)  # dL/dh_t flowing back from step t + 1
+        da_acc = np.zeros((ns, nd), x.dtype)
+        dd_acc = np.zeros(nd, x.dtype)
+        gx = np.empty(nd, x.dtype)
+        gdt = np.empty(nd, x.dtype)
+        gy = np.empty(nd, x.dtype)  # dL/d(C . h + d_skip x)
+        ysc = np.empty(nd, x.dtype)  # C . h (for the gate's gradient)
         for t in range(nt - 1, -1, -1):
-            keep = 0.0 if reset[b, t] else 1.0
+            keep = zero if reset[b, t] else one
             prev = hs[b, t - 1] if t > 0 else h0[b]
             gx[:] = 0.0
             gdt[:] = 0.0
@@ -102,8 +107,8 @@ def _scan_bwd(x, delta, a, inv_a, bm, cm, h0, reset, em1, hs, dy, dhs, has_dhs, 
             for n in range(ns):
                 bn = bm[b, t, n]
                 cn = cm[b, t, n]
-                db_acc = 0.0
-                dc_acc = 0.0
+                db_acc = zero
+                dc_acc = zero
                 for d in range(nd):
                     dt = delta[b, t, d]
                     xv = x[b, t, d]
@@ -118,17 +123,17 @@ def _scan_bwd(x, delta, a, inv_a, bm, cm, h0, reset, em1, hs, dy, dhs, has_dhs, 
                     if gated:
                         ysc[d] += cn * hn
                     e = em1[b, t, n, d]
-                    ea = e + 1.0
+                    ea = e + one
                     k = e * inv_a[n, d]
                     bx = bn * xv
                     gx[d] += gn * k * bn
                     db_acc += gn * k * xv
                     gdt[d] += gn * ea * (hp * an + bx)
                     zz = dt * an
-                    if abs(zz) < _SMALL_D:
-                        dphi = 0.5 + zz * (1.0 / 3.0 + zz * (1.0 / 8.0 + zz * (1.0 / 30.0 + zz * (1.0 / 144.0 + zz * (1.0 / 840.0)))))
-                    else:
-                        dphi = (zz * ea - e) / (zz * zz)
+                    near0 = abs(zz) < small  # both branches computed, then selected: the loop vectorises
+                    zs = one if near0 else zz
+                    series = c2 + zz * (c3 + zz * (c8 + zz * (c30 + zz * (c144 + zz * c840))))
+                    dphi = series if near0 else (zs * ea - e) / (zs * zs)
                     da_acc[n, d] += gn * dt * (hp * ea + dt * dphi * bx)
                     g[n, d] = gn * ea * keep
                 db[b, t, n] = db_acc
