@@ -156,6 +156,18 @@ def test_window_longer_than_an_episode_is_rejected(demos, tmp_path):
         fit(tiny_cfg(tmp_path, "window.length=35"), demos, tmp_path)
 
 
+def test_a_diverged_training_stops_and_says_what_to_lower(demos, tmp_path, monkeypatch):
+    """A NaN loss ends training with the epoch and the settings to change (with a gradient clip
+    already set, only the learning rate is left to lower)."""
+    import ssm_imitation.train.trainer as trainer
+
+    monkeypatch.setattr(trainer, "_train_epoch", lambda *a, **k: (float("nan"), 1.0))
+    with pytest.raises(ConfigError, match=r"diverged at epoch 1 .*; lower train.lr \(train.lr=0.001, train.grad_clip=1.0\)"):
+        fit(tiny_cfg(tmp_path), demos, tmp_path)
+    with pytest.raises(ConfigError, match="lower train.lr or set train.grad_clip"):
+        fit(tiny_cfg(tmp_path / "noclip", "train.grad_clip=null"), demos, tmp_path / "noclip")
+
+
 def test_damaged_checkpoint_is_a_clear_error(trained, tmp_path):
     _, run = trained
     bad = tmp_path / "cut.safetensors"

@@ -327,8 +327,9 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
                                 ("grad_norm", "grad_norm"), ("epoch_time_s", "wall_s")):
                 logger.log_scalar(f"train/{name}", history[-1][field], step=epoch + 1)
         if not (math.isfinite(train_loss) and math.isfinite(val_loss)):
+            fix = "lower train.lr" if tc.grad_clip is not None else "lower train.lr or set train.grad_clip"
             raise ConfigError(f"training diverged at epoch {epoch + 1} (train loss {train_loss}, val loss {val_loss});"
-                              " lower train.lr or set train.grad_clip")
+                              f" {fix} (train.lr={tc.lr}, train.grad_clip={tc.grad_clip})")
         if val_loss < best["val_loss"]:
             best = {"epoch": epoch + 1, "val_loss": val_loss, "weights": _on_cpu(model.state_dict())}
         bar.set_postfix(train=f"{train_loss:.4f}", val=f"{val_loss:.4f}", best=best["epoch"])
