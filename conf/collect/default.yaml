@@ -39,7 +39,7 @@ operator:
       torque_nm: [0.6, 1.0, 0.6, 0.6, 0.2, 0.2, 0.2, 0.0]  # N*m, peak push per axis
       duration_s: 0.15     # s
       target: hand         # hand: on the person's hand (the leader; the push is in the labels);
-                           #   follower: on the follower arm, which the person feels and corrects (DART proper)
+                           #   follower: on the follower arm, felt through the coupling and corrected (DART as published)
   contact:                 # yielding to the felt contact
     deviation_m: 0.005     # m, site deviation from the reference felt as an obstacle
     dwell_s: 0.03          # s, how long it must last

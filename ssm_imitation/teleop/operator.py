@@ -28,9 +28,9 @@ joint-space impedance, as a hand holding the arm does:
   point); pauses and hesitations between segments (`pause_prob`, `pause_s`); the grip moment.
   Optional perturbations (`perturbation.rate_hz` > 0): a brief push in free space, on the hand
   (`target: hand`; the person's impedance corrects it, and the leader's angles, the labels, carry the
-  push) or on the follower arm (`target: follower`, `follower_push`; the person feels it through the
-  bilateral coupling and holds the leader on the plan, so the labels carry the correction: DART,
-  noise in the executed arm with the demonstrator's corrective labels).
+  push) or on the follower arm (`target: follower`, `follower_push`: DART as published, noise in
+  the arm that executes; the bilateral coupling moves the leader with it, and the person's
+  impedance pulls both back toward the plan).
 * What the person knows (the information rule): the nominal scene (the env's `anchors()`: where
   things are meant to be), the leader arm it holds (angles, rates: its own hand), and, at a felt
   contact, which side of the target fixture the held object touched and whether it rests on the
