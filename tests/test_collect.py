@@ -281,6 +281,28 @@ def test_free_space_motion_is_transparent(tiny_run):
     assert lt.abs().max() > 0.05  # the operator pushed (the leader's RFOB saw it)
 
 
+def test_pushes_on_the_follower_move_the_follower_away_from_the_leader(tmp_path, tiny_run):
+    """`perturbation.target: follower` in a real session: the follower's external torque is
+    applied (robosuite does not clear it), so the arms part by far more than in free-space
+    transparency, and the follower's RFOB torque shows the pushes."""
+    from ssm_imitation.teleop.session import Teleoperation
+
+    push = "collect.operator.variation.perturbation."
+    cfg = tiny_cfg(tmp_path, [f"{push}rate_hz=20.0", f"{push}target=follower", f"{push}duration_s=0.2",
+                              f"{push}torque_nm=[2.0,3.0,2.0,2.0,0.6,0.6,0.6,0.0]"])
+    pushed = Teleoperation(cfg.task, cfg.collect, cfg.bilateral, seed=int(cfg.seed)).run(11)
+    assert pushed.info["perturbations"] >= 2
+
+    def gap(td):
+        return float((td.get((LEADER, POS))[:, :7] - td.get((FOLLOWER, POS))[:, :7]).abs().max())
+
+    def torque(td):
+        return float(td.get((FOLLOWER, TORQUE))[:, :7].abs().max())
+
+    assert gap(pushed.td) > 2 * gap(tiny_run.td) and gap(pushed.td) > 0.01  # rad
+    assert torque(pushed.td) > 2 * torque(tiny_run.td)  # N*m
+
+
 def _episodes_equal(a, b) -> bool:
     return a.batch_size == b.batch_size and bool((a == b).all())
 
