@@ -89,18 +89,22 @@ def test_recurrent_models_train_in_chunks_with_carried_state(demos, tmp_path, mo
         return real(model, obs, is_init, state)
 
     monkeypatch.setattr(trainer_mod, "run_sequence", spy)
-    fit(tiny_cfg(tmp_path, "train.epochs=1", "train.batch_size=6"), demos, tmp_path)
+    result = fit(tiny_cfg(tmp_path, "train.epochs=1", "train.batch_size=6"), demos, tmp_path)
     # 5 fitting demos in one batch padded to the longest: chunks of 20, the state carried after the first
     longest = max(LENGTHS[i] for i in demos.indices("train"))
     assert [c[0] for c in calls] == [20] * (longest // 20) + ([longest % 20] if longest % 20 else [])
     assert calls[0][1] == [] and calls[0][2]
     assert all(c[1] == ["recurrent_state_conv", "recurrent_state_ssm"] and not c[2] for c in calls[1:])
+    # one optimiser step per chunk; a whole episode is one chunk (metrics.json says how many)
+    assert result.summary()["optimizer_steps"] == len(calls) >= 2
+    whole = fit(tiny_cfg(tmp_path / "full", "train.epochs=2", "train.batch_size=6", "window=full"), demos, tmp_path / "full")
+    assert whole.summary()["optimizer_steps"] == 2 and whole.summary()["optimizer_steps_to_best"] == whole.best_epoch
 
 
 def test_loss_falls_and_run_folder_has_curves(trained):
     result, run = trained
     assert result.history[-1]["train_loss"] < result.history[0]["train_loss"]
-    assert (run / "loss_curve.csv").read_text().splitlines()[0] == "epoch,train_loss,val_loss,wall_s,lr,grad_norm"
+    assert (run / "loss_curve.csv").read_text().splitlines()[0] == "epoch,train_loss,val_loss,wall_s,lr,grad_norm,steps"
     assert (run / "figures" / "loss_curve.png").stat().st_size > 1000
 
 
@@ -161,7 +165,7 @@ def test_a_diverged_training_stops_and_says_what_to_lower(demos, tmp_path, monke
     already set, only the learning rate is left to lower)."""
     import ssm_imitation.train.trainer as trainer
 
-    monkeypatch.setattr(trainer, "_train_epoch", lambda *a, **k: (float("nan"), 1.0))
+    monkeypatch.setattr(trainer, "_train_epoch", lambda *a, **k: (float("nan"), 1.0, 1))
     with pytest.raises(ConfigError, match=r"diverged at epoch 1 .*; lower train.lr \(train.lr=0.001, train.grad_clip=1.0\)"):
         fit(tiny_cfg(tmp_path), demos, tmp_path)
     with pytest.raises(ConfigError, match="lower train.lr or set train.grad_clip"):

@@ -62,7 +62,7 @@ class TrainResult:
 
     model: torch.nn.Module
     checkpoint: Path
-    history: list[dict]  # per epoch: epoch, train_loss, val_loss (normalised MSE), wall_s
+    history: list[dict]  # per epoch: epoch, train_loss, val_loss (normalised MSE), wall_s, steps (optimiser steps)
     best_epoch: int
     best_val_loss: float
     fit_episodes: list[int]
@@ -78,10 +78,17 @@ class TrainResult:
             "final_train_loss": self.history[-1]["train_loss"],
             "first_train_loss": self.history[0]["train_loss"],
             "wall_s": sum(h["wall_s"] for h in self.history),
+            "optimizer_steps": _steps(self.history),  # one per chunk of a batch: whole episodes take few
+            "optimizer_steps_to_best": _steps(self.history[:self.best_epoch]),
             "fit_episodes": self.fit_episodes,
             "val_episodes": self.val_episodes,
             "n_parameters": sum(p.numel() for p in self.model.parameters()),
         }
+
+
+def _steps(history: list[dict]) -> int | None:
+    """Optimiser steps over these epochs (None for a history resumed from before steps were kept)."""
+    return sum(h["steps"] for h in history) if all("steps" in h for h in history) else None
 
 
 def train_key(cfg: DictConfig) -> str:
@@ -135,9 +142,9 @@ def _squared_error(model, pred: torch.Tensor, target: torch.Tensor, mask: torch.
     return diff[mask].pow(2).sum()
 
 
-def _train_epoch(model, optimizer, fit, tc, chunk: int | None, gen: torch.Generator) -> tuple[float, float]:
-    """One pass over the fitting episodes; returns the mean normalised squared error and the mean
-    global gradient norm before clipping."""
+def _train_epoch(model, optimizer, fit, tc, chunk: int | None, gen: torch.Generator) -> tuple[float, float, int]:
+    """One pass over the fitting episodes; returns the mean normalised squared error, the mean
+    global gradient norm before clipping and the number of optimiser steps (one per chunk)."""
     model.train()
     order = torch.randperm(len(fit), generator=gen).tolist()
     total, count = 0.0, 0
@@ -174,7 +181,7 @@ def _train_epoch(model, optimizer, fit, tc, chunk: int | None, gen: torch.Genera
             total, count = total + se.item(), count + n
             if chunk:
                 state = final_state(model, out)
-    return total / count, sum(norms) / len(norms)
+    return total / count, sum(norms) / len(norms), len(norms)
 
 
 def perturb_inputs(model, obs: torch.Tensor, robust: DictConfig, gen: torch.Generator) -> torch.Tensor:
@@ -230,7 +237,7 @@ def validation_loss(model, episodes, horizon: int) -> float:
 
 def _write_loss_curve(run_dir: Path, history: list[dict]) -> None:
     buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=["epoch", "train_loss", "val_loss", "wall_s", "lr", "grad_norm"],
+    writer = csv.DictWriter(buf, fieldnames=["epoch", "train_loss", "val_loss", "wall_s", "lr", "grad_norm", "steps"],
                             extrasaction="ignore")
     writer.writeheader()
     writer.writerows(history)
@@ -318,10 +325,10 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
     for epoch in bar:
         t0 = time.perf_counter()
         lr = float(optimizer.param_groups[0]["lr"])
-        train_loss, grad_norm = _train_epoch(model, optimizer, fit, tc, chunk, gen)
+        train_loss, grad_norm, steps = _train_epoch(model, optimizer, fit, tc, chunk, gen)
         val_loss = validation_loss(model, val, int(tc.horizon))
         history.append({"epoch": epoch + 1, "train_loss": train_loss, "val_loss": val_loss,
-                        "wall_s": time.perf_counter() - t0, "lr": lr, "grad_norm": grad_norm})
+                        "wall_s": time.perf_counter() - t0, "lr": lr, "grad_norm": grad_norm, "steps": steps})
         if logger is not None:
             for name, field in (("loss", "train_loss"), ("val_loss", "val_loss"), ("lr", "lr"),
                                 ("grad_norm", "grad_norm"), ("epoch_time_s", "wall_s")):
