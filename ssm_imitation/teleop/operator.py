@@ -263,6 +263,8 @@ class Operator:
         self._push = np.zeros(N_AXES)  # N*m, the current perturbation (zero when none)
         self._push_left = 0  # 2 ms steps the current perturbation still lasts
         self.follower_push = np.zeros(N_AXES)  # N*m, the push on the follower's axes now (`perturbation.target: follower`)
+        self._push_on_hand = settings.perturbation_target == "hand"
+        self._follower_pushed = False  # follower_push holds a push to clear once it ends
         self._last_shift: np.ndarray | None = None  # m, the last realignment shift (homing in on the opening)
         self._calls = 0
         self._t_origin: float | None = None  # time (s) of the first call: the plan starts there
@@ -379,13 +381,15 @@ class Operator:
         _impedance(self._tau, self._integral, self._q[i], self._qd[i], self._tau_ff[i], q, qd, self.s.stiffness,
                    self.s.damping, self._ki_dt, self.s.integral_max, self.s.max_torque, grip)
         if self._push_left > 0:
-            if self.s.perturbation_target == "hand":
+            if self._push_on_hand:
                 self._tau += self._push
             else:
                 self.follower_push[:] = self._push
+                self._follower_pushed = True
             self._push_left -= 1
-        elif self.follower_push.any():
+        elif self._follower_pushed:  # a flag, not an array test, on the 2 ms path
             self.follower_push[:] = 0.0
+            self._follower_pushed = False
         return self._tau
 
     @property
