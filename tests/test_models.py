@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numba
+import numpy as np
 import pytest
 import torch
 from tensordict import TensorDict
@@ -14,7 +16,7 @@ from ssm_imitation.keys import (ACTION, DONE, IS_INIT, MAMBA_CONV, MAMBA_SSM, NE
                                 TERMINATED, TRANSFORMER_CONTEXT, TRANSFORMER_FILL)
 from ssm_imitation.models import LSTM, Mamba, Replay, Transformer
 from ssm_imitation.models.mamba import initial_a
-from ssm_imitation.models.selective_scan import selective_scan
+from ssm_imitation.models.selective_scan import _expm1, selective_scan
 
 FACTORIES = {
     "mamba": lambda: Mamba(n_blocks=2),
@@ -192,6 +194,27 @@ def test_selective_scan_matches_zoh_and_gradients():
     y0, hs0 = selective_scan(x, delta, tiny, b, c)
     assert torch.allclose(hs0[:, 0], (delta[:, 0, :, None] * b[:, 0, None] * x[:, 0, :, None]), atol=1e-8)
     assert torch.autograd.gradcheck(lambda a_: selective_scan(x, delta, a_, b, c, h0, reset), (tiny,))
+
+
+@numba.njit
+def _expm1_each(z, out):
+    for i in range(z.shape[0]):
+        out[i] = _expm1(z[i])
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_kernel_expm1_matches_libm_over_the_range(dtype):
+    """The scan kernels' vectorisable expm1: within a few ulp of libm's from tiny to large |z|."""
+    z = np.concatenate([np.linspace(-87.0, 88.0, 20001), -np.logspace(-12, 1.9, 2001), np.logspace(-12, 1.9, 2001),
+                        [0.0]]).astype(dtype)
+    out = np.empty_like(z)
+    _expm1_each(z, out)
+    ref = np.expm1(z.astype(np.float64))
+    rel = np.abs(out - ref) / np.maximum(np.abs(ref), np.finfo(dtype).tiny)
+    assert out.dtype == dtype and rel.max() < 8 * np.finfo(dtype).eps, float(rel.max())
+    # past float32's range it saturates (exp(-87) ~ 2e-38) rather than returning garbage
+    _expm1_each(np.array([-1e4, -np.inf], dtype), out[:2])
+    assert np.all(out[:2] == dtype(-1.0))
 
 
 def test_a_fixed_is_a_buffer_and_learned_a_trains():

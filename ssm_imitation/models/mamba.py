@@ -125,10 +125,10 @@ class MambaBlock(nn.Module):
             state = torch.stack(taps[1:], dim=-1)
         else:
             state = ext.unfold(1, k, 1)[..., 1:]  # a view
-        w = self.conv1d.weight[:, 0, :]  # [C, K]
-        y = self.conv1d.bias + taps[0] * w[:, 0]
+        w = self.conv1d.weight[:, 0, :].t().contiguous()  # [K, C]: contiguous rows (a strided column is 4x slower)
+        y = self.conv1d.bias + taps[0] * w[0]
         for j in range(1, k):
-            y = y + taps[j] * w[:, j]
+            y = y + taps[j] * w[j]
         return F.silu(y), state
 
     def forward(self, u, reset, h0, conv0, ssm=ssm_numba):

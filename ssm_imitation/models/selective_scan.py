@@ -8,13 +8,15 @@ Per channel (batch b, inner channel d, state axis n), with z = delta * A:
 
 This is the exact ZOH of the paper, not Mamba's Euler shortcut Bbar = delta * B. `reset_t`
 (is_init) zeroes the carried state before step t, so one call can hold several episodes.
-expm1(delta A) is evaluated by torch (SIMD); the forward and backward recursions are each one
-compiled loop over time without transcendental functions, parallel over the batch (numba
-`prange`, as many threads as torch), computing in the inputs' dtype (float32 in training: twice
-the SIMD width of float64; every constant is cast to it so nothing widens).
+The forward and backward recursions are each one compiled loop over time, parallel over the
+batch (numba `prange`, as many threads as torch), computing in the inputs' dtype (float32 in
+training: twice the SIMD width of float64; every constant is cast to it so nothing widens).
+Both evaluate expm1(delta A) in the loop with `_expm1`, a polynomial that LLVM vectorises (libm's
+expm1 does not vectorise, and torch's over a materialised [B, T, N, D] product took longer than
+the forward recursion itself).
 
 `ssm_numba` is a Mamba block's whole SSM in one such op (softplus of delta, scan, D skip, gate
-SiLU(z); the transcendental functions in torch). `selective_scan_torch` / `ssm_torch` are the same
+SiLU(z); softplus and SiLU in torch). `selective_scan_torch` / `ssm_torch` are the same
 in plain torch ops, a chunked parallel scan: any device (a GPU), `torch.export`.
 """
 
@@ -25,12 +27,46 @@ import os
 import numba
 import numpy as np
 import torch
+from llvmlite import ir
+from numba.core import types
+from numba.extending import intrinsic
 
 if "NUMBA_THREADING_LAYER" not in os.environ:  # workqueue threads sleep when idle; OpenMP's spin
     numba.config.THREADING_LAYER = "workqueue"
 
 _SMALL_D = 0.1  # |z| below which phi'(z) uses its Taylor series (no cancellation in float32)
 _FASTMATH = {"reassoc", "contract", "arcp"}  # lets LLVM vectorise the loops over d_inner; no nnan/ninf
+
+
+@intrinsic
+def _pow2(typingctx, kf):
+    """2.0 ** kf for an integral float32/float64 kf in the normal exponent range, from its bits."""
+    if kf not in (types.float32, types.float64):
+        return None
+    width, mantissa, bias = (32, 23, 127) if kf == types.float32 else (64, 52, 1023)
+
+    def codegen(context, builder, sig, args):
+        it = ir.IntType(width)
+        k = builder.add(builder.fptosi(args[0], it), ir.Constant(it, bias))
+        return builder.bitcast(builder.shl(k, ir.Constant(it, mantissa)), context.get_value_type(sig.return_type))
+    return kf(kf), codegen
+
+
+@numba.njit(cache=True)  # no fastmath: the range reduction's two-part ln 2 must not be reassociated
+def _expm1(z):
+    """expm1(z) in z's dtype, branch-free so that loops over it vectorise: z = k ln2 + r with
+    |r| <= ln2 / 2, expm1(r) by its Taylor series to r^13 (the rest is below float64's rounding), and
+    expm1(z) = 2^k expm1(r) + (2^k - 1). z is clamped to [-87, 88] (exp(-87) = 2e-38; float32's
+    range), which no scan input reaches but -inf/overflow."""
+    f = type(z)
+    z = min(max(z, f(-87.0)), f(88.0))
+    k = np.floor(z * f(1.4426950408889634) + f(0.5))
+    r = (z - k * f(0.693145751953125)) - k * f(1.4286068203094172e-06)  # ln 2 = hi + lo, k * hi exact
+    p = r * (f(1.0) + r * (f(1 / 2) + r * (f(1 / 6) + r * (f(1 / 24) + r * (f(1 / 120) + r * (f(1 / 720) + r * (
+        f(1 / 5040) + r * (f(1 / 40320) + r * (f(1 / 362880) + r * (f(1 / 3628800) + r * (f(1 / 39916800) + r * (
+            f(1 / 479001600) + r * f(1 / 6227020800)))))))))))))
+    s = _pow2(k)
+    return s * p + (s - f(1.0))
 
 
 @numba.njit(inline="always", cache=True)
@@ -40,10 +76,10 @@ def _phi(z, em1):
 
 
 @numba.njit(parallel=True, cache=True, fastmath=_FASTMATH)
-def _scan_fwd(x, inv_a, bm, cm, h0, reset, em1, d_skip, gate, gated, y, hs):
-    """Layout with d_inner last: x [B,T,D]; inv_a = 1/A [N,D]; bm, cm [B,T,N]; h0 [B,N,D];
-    em1 = expm1(delta A) [B,T,N,D]. Bbar x = delta phi(z) B x = em1 / A * B * x. Fills hs and
-    y = (C . h + d_skip * x) * (gate [B,T,D] when `gated`)."""
+def _scan_fwd(x, delta, a, inv_a, bm, cm, h0, reset, d_skip, gate, gated, y, hs):
+    """Layout with d_inner last: x, delta [B,T,D]; a = A and inv_a = 1/A [N,D]; bm, cm [B,T,N];
+    h0 [B,N,D]. With em1 = expm1(delta A), Bbar x = delta phi(z) B x = em1 / A * B * x. Fills hs
+    [B,T,N,D] and y = (C . h + d_skip * x) * (gate [B,T,D] when `gated`)."""
     nb, nt, nd = x.shape
     ns = inv_a.shape[0]
     zero, one = x.dtype.type(0.0), x.dtype.type(1.0)
@@ -61,7 +97,7 @@ def _scan_fwd(x, inv_a, bm, cm, h0, reset, em1, d_skip, gate, gated, y, hs):
                 bn = bm[b, t, n]
                 cn = cm[b, t, n]
                 for d in range(nd):
-                    e = em1[b, t, n, d]
+                    e = _expm1(delta[b, t, d] * a[n, d])
                     hn = (e + one) * h[n, d] * keep + e * inv_a[n, d] * bn * x[b, t, d]
                     h[n, d] = hn
                     hs[b, t, n, d] = hn
@@ -75,7 +111,7 @@ def _scan_fwd(x, inv_a, bm, cm, h0, reset, em1, d_skip, gate, gated, y, hs):
 
 
 @numba.njit(parallel=True, cache=True, fastmath=_FASTMATH)
-def _scan_bwd(x, delta, a, inv_a, bm, cm, h0, reset, em1, hs, dy, dhs, has_dhs, d_skip, gate, gated,
+def _scan_bwd(x, delta, a, inv_a, bm, cm, h0, reset, hs, dy, dhs, has_dhs, d_skip, gate, gated,
               dx, ddelta, da_b, db, dc, dh0, dd_b, dgate):
     """Reverse pass in the layout of `_scan_fwd`; with k = Bbar/B = em1/A:
     dk/ddelta = exp(z), dk/dA = delta^2 phi'(z), dAbar/ddelta = A exp(z), dAbar/dA = delta exp(z)."""
@@ -122,7 +158,7 @@ def _scan_bwd(x, delta, a, inv_a, bm, cm, h0, reset, em1, hs, dy, dhs, has_dhs, 
                     dc_acc += hn * dyv
                     if gated:
                         ysc[d] += cn * hn
-                    e = em1[b, t, n, d]
+                    e = _expm1(dt * an)
                     ea = e + one
                     k = e * inv_a[n, d]
                     bx = bn * xv
@@ -165,8 +201,8 @@ def _use_torch_threads() -> None:
 class _SelectiveScan(torch.autograd.Function):
     """Tensors in the kernels' layout (d_inner last): A [N, D], h0 [B, N, D], hs [B, T, N, D].
     `dt` is delta, or its pre-softplus input when `softplus` (torch's softplus, threshold 20);
-    d_skip [D]; z [B, T, D] (the gate SiLU(z)) or None. The transcendental functions run in
-    torch (SIMD), the loops over time in numba."""
+    d_skip [D]; z [B, T, D] (the gate SiLU(z)) or None. softplus and SiLU run in torch, the
+    loops over time (with expm1) in numba."""
 
     @staticmethod
     def forward(ctx, x, dt, a, bm, cm, h0, reset, d_skip, z, softplus):
@@ -176,12 +212,11 @@ class _SelectiveScan(torch.autograd.Function):
         hs = x.new_empty(nb, nt, a.shape[0], nd)
         a_c = a.detach().contiguous()
         delta = torch.nn.functional.softplus(dt.detach()) if softplus else dt.detach().contiguous()
-        em1 = (delta[:, :, None, :] * a_c).expm1_()  # [B, T, N, D], SIMD in torch
         inv_a = 1.0 / a_c
         gate = torch.nn.functional.silu(z.detach()) if z is not None else x.new_zeros(1, 1, 1)
-        _scan_fwd(_np(x), _np(inv_a), _np(bm), _np(cm), _np(h0), _np(reset), em1.numpy(), _np(d_skip), _np(gate),
-                  z is not None, y.numpy(), hs.numpy())
-        ctx.save_for_backward(x, dt, delta, a, inv_a, bm, cm, h0, reset, em1, hs, d_skip, z, gate)
+        _scan_fwd(_np(x), delta.numpy(), a_c.numpy(), _np(inv_a), _np(bm), _np(cm), _np(h0), _np(reset), _np(d_skip),
+                  _np(gate), z is not None, y.numpy(), hs.numpy())
+        ctx.save_for_backward(x, dt, delta, a_c, inv_a, bm, cm, h0, reset, hs, d_skip, z, gate)
         ctx.softplus = softplus
         ctx.set_materialize_grads(False)
         return y, hs
@@ -189,7 +224,7 @@ class _SelectiveScan(torch.autograd.Function):
     @staticmethod
     def backward(ctx, dy, dhs):
         _use_torch_threads()
-        x, dt, delta, a, inv_a, bm, cm, h0, reset, em1, hs, d_skip, z, gate = ctx.saved_tensors
+        x, dt, delta, a, inv_a, bm, cm, h0, reset, hs, d_skip, z, gate = ctx.saved_tensors
         if dy is None:
             dy = torch.zeros_like(x)
         has_dhs = dhs is not None
@@ -201,8 +236,7 @@ class _SelectiveScan(torch.autograd.Function):
         da_b = x.new_empty(x.shape[0], *a.shape)
         dd_b = x.new_empty(x.shape[0], x.shape[2])
         dgate = torch.empty_like(x) if gated else x.new_empty(1, 1, 1)
-        _scan_bwd(_np(x), _np(delta), _np(a), _np(inv_a), _np(bm), _np(cm), _np(h0), _np(reset), em1.numpy(),
-                  _np(hs), _np(dy), dhs_np, has_dhs, _np(d_skip), _np(gate), gated, dx.numpy(), ddelta.numpy(),
+        _scan_bwd(_np(x), _np(delta), _np(a), _np(inv_a), _np(bm), _np(cm), _np(h0), _np(reset), _np(hs), _np(dy), dhs_np, has_dhs, _np(d_skip), _np(gate), gated, dx.numpy(), ddelta.numpy(),
                   da_b.numpy(), db.numpy(), dc.numpy(), dh0.numpy(), dd_b.numpy(), dgate.numpy())
         if ctx.softplus:
             ddelta = torch.ops.aten.softplus_backward(ddelta, dt.detach(), 1.0, 20.0)
