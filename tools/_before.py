@@ -23,7 +23,11 @@ def _name(module: str) -> str:
 
 
 def load(ref: str, *modules: str) -> dict:
-    """{module name: the module as it was at `ref`} (see the module docstring)."""
+    """{module name: the module as it was at `ref`} (see the module docstring). numba's threading
+    layer is one per process: the current code's choice is kept (an old module's is undone)."""
+    import numba
+
+    layer = numba.config.THREADING_LAYER, list(numba.config.THREADING_LAYER_PRIORITY)
     folder = Path(tempfile.gettempdir()) / "ssm_imitation_before" / ref
     folder.mkdir(parents=True, exist_ok=True)
     out = {}
@@ -40,6 +44,7 @@ def load(ref: str, *modules: str) -> dict:
         sys.modules[_name(module)] = mod
         spec.loader.exec_module(mod)
         out[module] = mod
+    numba.config.THREADING_LAYER, numba.config.THREADING_LAYER_PRIORITY = layer
     return out
 
 

@@ -22,6 +22,7 @@ import argparse
 import statistics
 import time
 
+import numba
 import torch
 from _before import BEFORE, load
 from mambapy.mamba import Mamba as RefMamba
@@ -219,7 +220,8 @@ def main() -> None:
             print(f"check: scan T={t} {dtype}: output and gradients equal mambapy pscan (ZOH inputs), "
                   f"max rel err {check_scan_equal(t, dtype):.1e}")
     print(f"\nbefore = {args.before} (main before issue 16), after = this tree; ratio = reference time / ours "
-          "(wall, and process CPU time)")
+          f"(wall, and process CPU time); numba threading layer (both): {numba.threading_layer()} "
+          "(NUMBA_THREADING_LAYER=workqueue: the layer before 2026-12-20)")
     print(f"{'row (reference vs ours)':<62} {'thr':>3} {'reference':>11} {'before':>11} {'after':>11} "
           f"{'before wall':>7} {'CPU':>5} {'after wall':>7} {'CPU':>5}")
     for threads in args.threads:

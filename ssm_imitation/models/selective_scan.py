@@ -31,8 +31,11 @@ from llvmlite import ir
 from numba.core import types
 from numba.extending import intrinsic
 
-if "NUMBA_THREADING_LAYER" not in os.environ:  # workqueue threads sleep when idle; OpenMP's spin
-    numba.config.THREADING_LAYER = "workqueue"
+if not {"NUMBA_THREADING_LAYER", "NUMBA_THREADING_LAYER_PRIORITY"} & set(os.environ):
+    # OpenMP first: torch's CPU build runs its ops on the same libgomp pool, so the kernels' threads and
+    # torch's take turns (with numba's own workqueue threads the two pools fought over the cores: the
+    # scan gained 1.06x from a second thread). workqueue where no OpenMP runtime loads.
+    numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]
 
 _SMALL_D = 0.1  # |z| below which phi'(z) uses its Taylor series (no cancellation in float32)
 _FASTMATH = {"reassoc", "contract", "arcp"}  # lets LLVM vectorise the loops over d_inner; no nnan/ninf
