@@ -212,9 +212,9 @@ def test_kernel_expm1_matches_libm_over_the_range(dtype):
     ref = np.expm1(z.astype(np.float64))
     rel = np.abs(out - ref) / np.maximum(np.abs(ref), np.finfo(dtype).tiny)
     assert out.dtype == dtype and rel.max() < 8 * np.finfo(dtype).eps, float(rel.max())
-    # past float32's range it saturates (exp(-87) ~ 2e-38) rather than returning garbage
-    _expm1_each(np.array([-1e4, -np.inf], dtype), out[:2])
-    assert np.all(out[:2] == dtype(-1.0))
+    # past float32's range it saturates (exp(-87) ~ 2e-38) rather than returning garbage; NaN stays NaN
+    _expm1_each(np.array([-1e4, -np.inf, np.nan], dtype), out[:3])
+    assert np.all(out[:2] == dtype(-1.0)) and np.isnan(out[2])
 
 
 def test_a_fixed_is_a_buffer_and_learned_a_trains():

@@ -59,8 +59,8 @@ def _pow2(typingctx, kf):
 def _expm1(z):
     """expm1(z) in z's dtype, branch-free so that loops over it vectorise: z = k ln2 + r with
     |r| <= ln2 / 2, expm1(r) by its Taylor series to r^13 (the rest is below float64's rounding), and
-    expm1(z) = 2^k expm1(r) + (2^k - 1). z is clamped to [-87, 88] (exp(-87) = 2e-38; float32's
-    range), which no scan input reaches but -inf/overflow."""
+    expm1(z) = 2^k expm1(r) + (2^k - 1). z is clamped to [-87, 88], float32's range (exp(-87) =
+    2e-38, so expm1 is -1 to rounding below it); NaN stays NaN, so a diverged training still shows."""
     f = type(z)
     z = min(max(z, f(-87.0)), f(88.0))
     k = np.floor(z * f(1.4426950408889634) + f(0.5))
@@ -239,8 +239,9 @@ class _SelectiveScan(torch.autograd.Function):
         da_b = x.new_empty(x.shape[0], *a.shape)
         dd_b = x.new_empty(x.shape[0], x.shape[2])
         dgate = torch.empty_like(x) if gated else x.new_empty(1, 1, 1)
-        _scan_bwd(_np(x), _np(delta), _np(a), _np(inv_a), _np(bm), _np(cm), _np(h0), _np(reset), _np(hs), _np(dy), dhs_np, has_dhs, _np(d_skip), _np(gate), gated, dx.numpy(), ddelta.numpy(),
-                  da_b.numpy(), db.numpy(), dc.numpy(), dh0.numpy(), dd_b.numpy(), dgate.numpy())
+        _scan_bwd(_np(x), _np(delta), _np(a), _np(inv_a), _np(bm), _np(cm), _np(h0), _np(reset), _np(hs), _np(dy),
+                  dhs_np, has_dhs, _np(d_skip), _np(gate), gated, dx.numpy(), ddelta.numpy(), da_b.numpy(), db.numpy(),
+                  dc.numpy(), dh0.numpy(), dd_b.numpy(), dgate.numpy())
         if ctx.softplus:
             ddelta = torch.ops.aten.softplus_backward(ddelta, dt.detach(), 1.0, 20.0)
         dz = torch.ops.aten.silu_backward(dgate, z.detach()) if gated else None
