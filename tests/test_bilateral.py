@@ -452,3 +452,46 @@ def test_bad_input_is_rejected(env):
     env.reset()
     with pytest.raises(ValueError, match="16 values"):
         env.robots[0].control(np.zeros(8), policy_step=True)
+
+
+@pytest.mark.parametrize("mode", ["hold", "interpolate"])
+def test_compiled_policy_substeps_are_the_python_path(mode):
+    """Under a policy, `TaskEnv.step` runs the substeps after the first in compiled code
+    (`control.lockstep`): the same states, signals and saturation flags as every substep through
+    Python, with torque noise, and with commands far enough to saturate."""
+    from ssm_imitation.config import compose
+    from ssm_imitation.control.composite import BilateralJointController
+    from ssm_imitation.envs import make_env
+
+    cfg = compose(["task=cup_placing", "bilateral.torque_noise_std=0.02"])
+    runs, compiled = {}, []
+    real = BilateralJointController.run_steady
+
+    def counted(self, limit):
+        k = real(self, limit)
+        compiled.append(k)
+        return k
+
+    for flag in (True, False):
+        env = make_env(cfg.task, cfg.bilateral, seed=0)
+        env.compiled_substeps = flag
+        BilateralJointController.run_steady = counted
+        try:
+            env.reset(seed=4)
+            ctrl = env.robots[0].composite_controller
+            ctrl.set_reference(PolicyReference(mode))
+            q0 = ctrl.signals()[("follower", "pos")]
+            rows = []
+            for k in range(12):
+                far = 1.2 if k in (3, 4) else 0.15  # rad: periods 3-4 drive axis 1 into its torque limit
+                action = np.concatenate([q0 + far * np.sin(0.7 * k + np.arange(8)), 0.1 * np.cos(np.arange(8) + k)])
+                env.step(action)
+                s = ctrl.signals()
+                rows.append(np.concatenate([env.sim.get_state().flatten(), s[("follower", "torque")], [env.history.saturated_periods]]))
+            runs[flag] = np.array(rows)
+        finally:
+            BilateralJointController.run_steady = real
+            env.close()
+    assert sum(compiled) >= 12 * 45  # the compiled path ran (all but the first substep of each period)
+    assert runs[True][-1, -1] >= 1  # some period saturated
+    np.testing.assert_array_equal(runs[True], runs[False])

@@ -270,6 +270,45 @@ def test_same_seed_same_demo(session, tiny_run):
     assert not torch.equal(tiny_run.td.get((LEADER, POS)), other.td.get((LEADER, POS)))
 
 
+PUSH = "collect.operator.variation.perturbation."
+
+
+@pytest.mark.parametrize("extra", [
+    ["task=case_loading", "bilateral.torque_noise_std=0.01", f"{PUSH}rate_hz=2.0"],
+    ["task=cup_placing", f"{PUSH}rate_hz=2.0", f"{PUSH}target=follower"],
+], ids=["case-noise-hand-pushes", "cup-follower-pushes"])
+def test_compiled_substeps_are_the_python_path(tmp_path, extra):
+    """Teleoperation substeps run in compiled code between the operator's events
+    (`control.lockstep`: its moves, contact checks and pushes stay in Python) give the very trial
+    of every substep through Python: states, signals, the operator's corrections and pushes."""
+    from ssm_imitation.control.composite import BilateralJointController
+    from ssm_imitation.teleop.session import Teleoperation
+
+    cfg = compose([*extra, f"data.root={tmp_path}", "collect.pictures=false"])
+    session = Teleoperation(cfg.task, cfg.collect, cfg.bilateral, seed=int(cfg.seed))
+    compiled = []
+    real = BilateralJointController.run_steady
+
+    def counted(self, limit):
+        compiled.append(real(self, limit))
+        return compiled[-1]
+
+    attempts = {}
+    for flag in (True, False):
+        session.env.compiled_substeps = flag
+        BilateralJointController.run_steady = counted
+        try:
+            attempts[flag] = session.run(5)
+        finally:
+            BilateralJointController.run_steady = real
+    fast, slow = attempts[True], attempts[False]
+    substeps = (fast.td.batch_size[0] - 1) * 50
+    assert sum(compiled) > 0.6 * substeps  # most substeps ran compiled
+    assert fast.info["perturbations"] >= 2 and fast.info == slow.info
+    assert (fast.td == slow.td).all()
+    assert fast.success == slow.success
+
+
 def test_free_space_motion_is_transparent(tiny_run):
     """Recorded free-space motion: theta_l - theta_f and tau_l + tau_f stay small while the arm moves."""
     td = tiny_run.td

@@ -236,6 +236,19 @@ def test_box_outside_tipped_or_on_rim_is_rejected(case_env):
     assert case_env.outcome().failure_kind == "tipped"
 
 
+def test_the_target_boxes_follow_each_trials_scene(case_env):
+    """The bookkeeping's target boxes are kept once a trial: each reset's scene (the case moved
+    and lifted) gives the boxes of that trial's case, and a box resting at its floor is in it."""
+    seen = set()
+    for seed in range(4):
+        case_env.reset(seed=seed)
+        fresh = [(np.asarray(c, float).tolist(), np.asarray(h, float).tolist()) for c, h in case_env._target_boxes()]
+        assert [list(b) for b in case_env._boxes()] == [list(b) for b in fresh]
+        assert case_env._in_target(case_env.target_centre())
+        seen.add(tuple(fresh[1][0]))
+    assert len(seen) == 4  # the case moved between the trials
+
+
 def test_box_still_held_is_rejected(case_env):
     centre = case_env.case_floor_top + np.array([0.0, 0.0, 0.04])
     grasp(case_env, centre, TOP_GRASP, centre + [0.0, 0.0, 0.025], fingers=0.2)  # pinched across 3 cm

@@ -8,17 +8,22 @@ process, so one run prints the before and after tables.
 For each task, in the same process, on one CPU core (sched_setaffinity, one thread):
   teleop     a full collection trial: operator + leader + four-channel bilateral + follower and
              scene at 2 ms, recording every control period (what `collect` runs per attempt,
-             including the operator's IK)
+             including the operator's IK), substeps between the operator's events in compiled
+             code (`control.lockstep`)
+  python     the same trials with every substep through Python (`compiled_substeps=False`),
+             alternating with the compiled ones
   follower   the same env stepped for the same simulated time with a held PolicyReference
              (follower + scene + controller, no leader, no operator): the reference run
   mj_step    bare mj_step of the env's model and the leader's model, both arms held by applying
              their bias torques (no controller, no Python per step; the arm at rest, no contact)
-  physics    the teleop trials' own time inside mj_step1 / mj_step2 (both arms, contacts as they
-             came): the floor of this collection, what no controller speed-up can beat
+  physics    the trials' own time inside mj_step1 / mj_step2 (both arms, contacts as they came),
+             clocked on the Python path (the compiled one runs the same physics, bit-identical):
+             the floor of this collection, what no controller speed-up can beat
 and prints their real-time factors side by side with the ratios. Target: teleop >= 20x.
-"physics share" (physics time / wall time) and "rest us/substep" (everything else: operator, law,
-leader and env layers, IK, bookkeeping, recording; per 2 ms substep) come from the same timed
-runs, so load from other processes that changes between runs does not enter them.
+"physics share" (physics time / wall time of the clocked run) and "rest us/substep" (everything
+else: operator, law, leader and env layers, IK, bookkeeping, recording; per 2 ms substep) come
+from the same timed runs of the Python path, so load from other processes that changes between
+runs does not enter them; "rest compiled" subtracts that physics time from the compiled trials'.
 """
 
 from __future__ import annotations
@@ -79,19 +84,22 @@ def bench(task: str, trials: int) -> dict:
 
     cfg = compose([f"task={task}", "data.root=/tmp/ssm_imitation_bench"])
     session = Teleoperation(cfg.task, cfg.collect, cfg.bilateral, seed=int(cfg.seed))
+    env = session.env
     session.run(derive_seed(0, "bench", 0))  # warm-up (numba caches, first allocations)
-    sim = wall = 0.0
+    sim, wall = 0.0, {True: 0.0, False: 0.0}
     for k in range(trials):
-        t0 = time.perf_counter()
-        at = session.run(derive_seed(0, "bench", k + 1))
-        wall += time.perf_counter() - t0
+        for compiled in (True, False):
+            env.compiled_substeps = compiled
+            t0 = time.perf_counter()
+            at = session.run(derive_seed(0, "bench", k + 1))
+            wall[compiled] += time.perf_counter() - t0
         sim += (at.td.batch_size[0] - 1) * session.period
     with PhysicsClock() as clock:  # the same trials again, their physics timed (the wrappers cost ~1 %)
         t0 = time.perf_counter()
         for k in range(trials):
             session.run(derive_seed(0, "bench", k + 1))
         clocked_wall = time.perf_counter() - t0
-    env = session.env
+    env.compiled_substeps = True
     env.reset(seed=0)
     env.robots[0].composite_controller.set_reference(PolicyReference("hold"))
     steps = int(round(sim / trials / session.period))
@@ -114,9 +122,11 @@ def bench(task: str, trials: int) -> dict:
         mujoco.mj_step(leader.model, leader.data)
     step_rtf = n * model.opt.timestep / (time.perf_counter() - t0)
     substeps = sim / model.opt.timestep
-    return {"task": task, "sim_s": sim, "teleop": sim / wall, "follower": follower_sim / follower_wall, "mj_step": step_rtf,
+    return {"task": task, "sim_s": sim, "teleop": sim / wall[True], "python": sim / wall[False],
+            "follower": follower_sim / follower_wall, "mj_step": step_rtf,
             "physics": sim / clock.seconds, "physics_share": clock.seconds / clocked_wall,
-            "rest_us": (clocked_wall - clock.seconds) / substeps * 1e6}
+            "rest_us": (clocked_wall - clock.seconds) / substeps * 1e6,
+            "rest_compiled_us": (wall[True] - clock.seconds) / substeps * 1e6}
 
 
 def main() -> None:
@@ -131,12 +141,12 @@ def main() -> None:
     core = _one_core()
     rows = [bench(t, args.trials) for t in args.tasks]
     print(f"real-time factor (simulated s / wall s), one core (cpu {core}), two arms at 2 ms")
-    print(f"{'task':20s} {'sim s':>7s} {'teleop':>8s} {'follower':>9s} {'mj_step':>8s} {'physics':>8s} "
-          f"{'teleop/follower':>16s} {'teleop/mj_step':>15s} {'physics share':>14s} {'rest us/substep':>16s}")
+    print(f"{'task':20s} {'sim s':>7s} {'teleop':>8s} {'python':>8s} {'follower':>9s} {'mj_step':>8s} {'physics':>8s} "
+          f"{'teleop/python':>14s} {'teleop/mj_step':>15s} {'physics share':>14s} {'rest us/substep':>16s} {'rest compiled':>14s}")
     for r in rows:
-        print(f"{r['task']:20s} {r['sim_s']:7.1f} {r['teleop']:7.1f}x {r['follower']:8.1f}x {r['mj_step']:7.1f}x "
-              f"{r['physics']:7.1f}x {r['teleop'] / r['follower']:16.2f} {r['teleop'] / r['mj_step']:15.2f} "
-              f"{r['physics_share']:14.2f} {r['rest_us']:16.1f}")
+        print(f"{r['task']:20s} {r['sim_s']:7.1f} {r['teleop']:7.1f}x {r['python']:7.1f}x {r['follower']:8.1f}x {r['mj_step']:7.1f}x "
+              f"{r['physics']:7.1f}x {r['teleop'] / r['python']:14.2f} {r['teleop'] / r['mj_step']:15.2f} "
+              f"{r['physics_share']:14.2f} {r['rest_us']:16.1f} {r['rest_compiled_us']:14.1f}")
     worst = min(rows, key=lambda r: r["teleop"])
     verdict = "ok" if worst["teleop"] >= 20 else (
         "BELOW TARGET" + (f"; its physics alone runs at {worst['physics']:.1f}x" if worst["physics"] < 20 else ""))

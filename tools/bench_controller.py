@@ -18,6 +18,12 @@ Rows (per control period; median over `repeats` interleaved rounds, ratio per ro
   teleop, inlined, no operator  the same without the operator's call
   teleop env.step            robosuite's whole env.step (Lift): adds robosuite's per-substep
                              observable updates and the reward
+  teleop, compiled substeps  the period as `TaskEnv.step` runs it without its bookkeeping: the
+                             first substep as above, the other 49 in one compiled run
+                             (`control.lockstep`; the sine operator as a joint impedance whose
+                             reference rows it fills for each run, `take_steady`)
+robosuite's own env.step calls the controller once per substep, so only the project's
+`TaskEnv.step` (collection, evaluation) takes the compiled path.
 """
 
 from __future__ import annotations
@@ -58,6 +64,23 @@ class SineOperator:
         np.multiply(qd, 0.5, out=self._d)
         self.tau -= self._d
         return self.tau
+
+    def take_steady(self, step0, dt, limit):
+        """The next `limit` calls as a joint impedance (`control.lockstep.impedance`: K 5, D 0.5,
+        no integral, no clip) toward the sine sampled at their times, one row per call."""
+        if getattr(self, "_rows", None) is None or self._rows.shape[0] < limit:
+            self._rows = np.zeros((limit, 8))
+            self._still = np.zeros((limit, 8))
+            self._integral = np.zeros(8)
+            gains = np.zeros((5, 8))
+            gains[0], gains[1], gains[4] = 5.0, 0.5, np.inf
+            self._gains = gains
+        t = (step0 + np.arange(limit)) * dt
+        np.multiply(np.sin(2 * math.pi * 0.25 * t)[:, None], self.amp, out=self._rows[:limit])
+        self._rows[:limit] += self.q0
+        k, d, ki_dt, i_max, tau_max = self._gains
+        return limit, (0.0, step0 * dt, dt, limit, np.inf,
+                       (self.tau, self._integral, self._rows, self._still, self._still, k, d, ki_dt, i_max, tau_max))
 
 
 def timed(fn, periods):
@@ -130,8 +153,15 @@ def main():
             step2(lm, ld)
             step2(model, data)
 
+    def compiled_period():
+        sim.step1()
+        robot.control(action, policy_step=True)
+        sim.step2()
+        assert ctrl.part.run_steady(SUBSTEPS - 1) == SUBSTEPS - 1
+
     rows = {"raw mj_step x50": [], "raw mj_step x50, both arms": [], "teleop control period": [], "policy control period": [],
-            "teleop env.step (robosuite)": [], "teleop, inlined": [], "teleop, inlined, no operator": []}
+            "teleop env.step (robosuite)": [], "teleop, inlined": [], "teleop, inlined, no operator": [],
+            "teleop, compiled substeps": []}
     for ref in (teleop, policy):  # compile / warm up
         ctrl.set_reference(ref)
         control_period()
@@ -147,6 +177,7 @@ def main():
         rows["teleop env.step (robosuite)"].append(timed(env_period, max(args.periods // 4, 1)))
         rows["teleop, inlined"].append(timed(inlined_period, args.periods))
         rows["teleop, inlined, no operator"].append(timed(lambda: inlined_period(False), args.periods))
+        rows["teleop, compiled substeps"].append(timed(compiled_period, args.periods))
         ctrl.set_reference(policy)
         rows["policy control period"].append(timed(control_period, args.periods))
     raw_t = np.array(rows["raw mj_step x50"])
@@ -160,7 +191,8 @@ def main():
     teleop = np.array(rows["teleop control period"])
     ratio = float(np.median(teleop / raw_t))
     both = float(np.median(teleop / np.array(rows["raw mj_step x50, both arms"])))
-    print(f"teleop control period / raw follower mj_step: {ratio:.2f}x (target <= 2x); "
+    compiled = float(np.median(np.array(rows["teleop, compiled substeps"]) / raw_t))
+    print(f"teleop control period / raw follower mj_step: {ratio:.2f}x, compiled substeps {compiled:.2f}x (target <= 2x); "
           f"/ raw mj_step of both arms: {both:.2f}x")
 
 

@@ -10,8 +10,12 @@ Rows (best of `repeats`, rows interleaved, per 100 ms control period = 50 subste
   raw mj_step x50         the task's compiled model alone, arm unpowered (reference)
   robosuite step loop     robosuite's MujocoEnv.step on the same env: observables updated at
                           every substep (what TaskEnv.step replaces)
-  TaskEnv.step policy     PolicyReference("hold"): the closed-loop evaluation path
-  TaskEnv.step teleop     LeaderReference (bare leader arm, operator holding still): collection
+  TaskEnv.step policy     PolicyReference("hold"): the closed-loop evaluation path (substeps
+                          after the first in compiled code, `control.lockstep`)
+  TaskEnv.step teleop     LeaderReference (bare leader arm, operator holding still by a zero
+                          joint impedance): collection, substeps in compiled code between the
+                          trial bookkeeping (every 10 ms in the object tasks)
+  ..., Python substeps    the same with `compiled_substeps=False`: every substep through Python
 Real-time factor = 0.1 s / time per period (collection needs >= 10x).
 """
 
@@ -32,13 +36,19 @@ from ssm_imitation.robot import LeaderArm
 
 
 class StillOperator:
-    """An operator who holds the leader still (zero torque, N*m)."""
+    """An operator who holds the leader still (zero torque, N*m): in compiled runs, a joint
+    impedance with zero gains (`take_steady`, as `ssm_imitation.teleop.Operator` has)."""
 
     def __init__(self):
         self.tau = np.zeros(8)
+        zero = np.zeros((1, 8))
+        self._hand = (0.0, 0.0, 0.002, 1, np.inf, (self.tau, np.zeros(8), zero, zero, zero, *np.zeros((5, 8))))
 
     def torque(self, t, q, qd):
         return self.tau
+
+    def take_steady(self, step0, dt, limit):
+        return limit, self._hand
 
 
 def timed(fn, periods: int) -> float:
@@ -67,18 +77,22 @@ def bench(task: str, periods: int, repeats: int) -> list[tuple[str, float]]:
 
     policy = PolicyReference("hold")
     teleop = LeaderReference(LeaderArm(like=model), StillOperator())
-    names = ("raw mj_step x50", "robosuite step loop", "TaskEnv.step policy", "TaskEnv.step teleop")
+    names = ("raw mj_step x50", "robosuite step loop", "TaskEnv.step policy", "..., Python substeps",
+             "TaskEnv.step teleop", "..., Python substeps ")
     best = dict.fromkeys(names, float("inf"))
     for r in range(repeats + 1):  # the first round compiles and warms up, untimed
         ctrl.set_reference(policy)
         rows = [
             (names[0], raw_period),
             (names[1], lambda: super(TaskEnv, env).step(hold)),
-            (names[2], lambda: env.step(hold)),
         ]
         times = {name: timed(fn, periods) for name, fn in rows}
-        ctrl.set_reference(teleop)
-        times[names[3]] = timed(lambda: env.step(hold), periods)
+        for ref, fast, slow in ((policy, names[2], names[3]), (teleop, names[4], names[5])):
+            ctrl.set_reference(ref)
+            for name, compiled in ((fast, True), (slow, False)):
+                env.compiled_substeps = compiled
+                times[name] = timed(lambda: env.step(hold), periods)
+        env.compiled_substeps = True
         if r:
             best = {k: min(best[k], times[k]) for k in names}
     return list(best.items())

@@ -65,6 +65,7 @@ I_QPOS, I_DOF, I_MADR, I_ACT, I_MIMIC_DOF, I_MIMIC_MADR, N_INDEX = range(7)
 
 XM430_TORQUE_STEP = 1.783 * 2.69e-3  # N*m per current count (torque constant * 2.69 mA)
 XM540_TORQUE_STEP = 2.409 * 2.69e-3
+_NO_NOISE = np.zeros((0, 2, N_AXES))  # `BilateralLaw.noise_block` with the noise off
 
 
 @dataclass(frozen=True)
@@ -368,6 +369,39 @@ class BilateralLaw:
         if self._noisy:
             self._draw_noise()
         if teleop_step(*self._teleop_args):
+            self._saturated = True
+
+    @property
+    def teleop_args(self) -> tuple:
+        """`teleop_step`'s arguments (the state, parameters and both arms' data arrays), for compiled
+        callers (`control.lockstep`)."""
+        if self._teleop_args is None:
+            raise RuntimeError("teleop_args needs a law built with a leader arm")
+        return self._teleop_args
+
+    @property
+    def policy_args(self) -> tuple:
+        """`policy_step`'s arguments before the reference (the state, parameters and the follower's
+        data arrays), for compiled callers; its last argument is `index`."""
+        return self._policy_args
+
+    @property
+    def index(self) -> np.ndarray:
+        """Both sides' index rows into their MuJoCo arrays (int64 [2, 7, 8]), the kernels' `idx`."""
+        return self._idx
+
+    def noise_block(self, n: int) -> np.ndarray:
+        """The measured-torque noise of the next n teleoperation steps ([n, 2, 8] N*m, drawn as n
+        `step_teleop` calls draw it; [0, 2, 8] when the noise is off), for compiled callers."""
+        if not self._noisy:
+            return _NO_NOISE
+        z = self._rng.standard_normal((n, 2, N_AXES))
+        z *= self.params.torque_noise_std
+        return z
+
+    def note_saturated(self, flag: float) -> None:
+        """Record a compiled run's saturation flag (nonzero: some axis hit its limit)."""
+        if flag:
             self._saturated = True
 
     def step_policy(self, ref_theta: np.ndarray, ref_tau: np.ndarray) -> None:

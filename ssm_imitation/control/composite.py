@@ -38,7 +38,7 @@ from robosuite.controllers.composite.composite_controller import CompositeContro
 from ssm_imitation.control.bilateral import ArmBinding, BilateralLaw, BilateralParams
 from ssm_imitation.control.reference import LeaderReference, PolicyReference
 from ssm_imitation.keys import FOLLOWER, LEADER, N_AXES, POS, TORQUE, VEL
-from ssm_imitation.simulation import raw_data, raw_model
+from ssm_imitation.simulation import addresses, raw_data, raw_model
 
 NAME = "BILATERAL"
 PART = "right"
@@ -109,6 +109,8 @@ class BilateralJointController:
         self.reference: LeaderReference | PolicyReference = PolicyReference(policy_mode)
         self.law = self._make_law()
         self._substep = self._policy_substep
+        self._steady = None  # the reference's `run_steady`, where it has one
+        self._addresses = np.array(addresses(self.model, self.data), dtype=np.int64)  # for compiled runs
         self.step_count = 0
         self._synced = False
 
@@ -135,6 +137,7 @@ class BilateralJointController:
         self.reference = source
         self.law = self._make_law()
         self._substep = source.step if isinstance(source, LeaderReference) else self._policy_substep
+        self._steady = getattr(source, "run_steady", None)
         self._synced = False
 
     def sync(self) -> None:
@@ -167,6 +170,21 @@ class BilateralJointController:
             self.sync()
         self._substep(self.time, self.law)  # the reference's kind, bound at set_reference
         self.step_count += 1
+
+    def run_steady(self, limit: int) -> int:
+        """Up to `limit` whole substeps (the sim's step1 and step2 included) in compiled code, where
+        the reference can (`LeaderReference.run_steady`); returns how many ran (0: run the next one
+        as robosuite does: step1, `run_controller`, step2)."""
+        if not self._synced or self._steady is None:
+            return 0
+        k = self._steady(self.step_count, self.dt, self.law, self._addresses, limit)
+        self.step_count += k
+        return k
+
+    @property
+    def steady(self) -> bool:
+        """Whether the reference can run substeps in compiled code (`run_steady`)."""
+        return self._steady is not None
 
 
 @register_composite_controller

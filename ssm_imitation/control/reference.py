@@ -4,19 +4,26 @@ from __future__ import annotations
 
 from typing import Protocol
 
+import mujoco
 import numpy as np
 
 from ssm_imitation.control.bilateral import ArmBinding, BilateralLaw
+from ssm_imitation.control.lockstep import policy_substeps, teleop_substeps
 from ssm_imitation.keys import N_AXES
+from ssm_imitation.simulation import addresses, step_functions
 
 
 class Leader(Protocol):
     """The leader arm as the controller sees it (ssm_imitation.robot.LeaderArm is one): 8 axes,
     stepped in lockstep with the follower."""
 
+    model: mujoco.MjModel
+    data: mujoco.MjData
     q: np.ndarray  # [8] rad, view of the arm's angles
     qd: np.ndarray  # [8] rad/s, view of its rates
+    tau_ext: np.ndarray  # [8] N*m, view of the external torque on its axes
     dt: float  # s, its timestep (the follower's)
+    begun: bool  # the current step's step1 has run
 
     def binding(self) -> ArmBinding:
         """The 8 axes' indexes in the arm's model, for `BilateralLaw`."""
@@ -32,6 +39,10 @@ class Leader(Protocol):
 
 
 class Operator(Protocol):
+    """The person at the leader. An operator may also have `take_steady(step0, dt, limit) -> (k,
+    hand)` (ssm_imitation.teleop.Operator has): then the runs of calls that are its joint impedance
+    alone run in compiled code (`LeaderReference.run_steady`)."""
+
     def torque(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Torque (N*m, [8]) the person applies to the leader's axes at time t (s), given its state
         (q rad, qd rad/s: views into the leader's data, copy them to keep them)."""
@@ -68,6 +79,26 @@ class LeaderReference:
         self.leader.begin_step()
         law.step_teleop()
         self.advance(t)
+
+    def run_steady(self, step0: int, dt: float, law: BilateralLaw, follower: np.ndarray, limit: int) -> int:
+        """Up to `limit` whole 2 ms steps of both arms (the follower's step1 to its step2) in
+        compiled code (`control.lockstep`), bit-identical to `step` between the follower's steps,
+        while the operator claims them (`take_steady`); returns how many ran (0: none could).
+        step0: the controller's substep count (the first runs at t = step0 dt, s); follower: the
+        addresses of its model and data (int64 [2], `simulation.addresses`)."""
+        take = getattr(self.operator, "take_steady", None)
+        steps = step_functions()
+        leader = self.leader
+        if take is None or steps is None or leader.begun:
+            return 0
+        k, hand = take(step0, dt, limit)
+        if k == 0:
+            return 0
+        arms = np.array((follower[0], follower[1], *addresses(leader.model, leader.data)), dtype=np.int64)
+        law.note_saturated(teleop_substeps(steps, arms, k, step0, dt, law.teleop_args, law.noise_block(k),
+                                           leader.q, leader.qd, leader.tau_ext, hand))
+        self.operator_torque = hand[-1][0]  # the operator's torque array, where the kernel wrote it
+        return k
 
     def advance(self, t: float) -> None:
         """After the law wrote the leader's bilateral torque: apply the operator's torque and step."""
@@ -133,6 +164,20 @@ class PolicyReference:
             self._now *= s
             self._now += self._start
         return self._now
+
+    def run_steady(self, step0: int, dt: float, law: BilateralLaw, follower: np.ndarray, limit: int) -> int:
+        """`limit` whole 2 ms steps of the follower (step1 to step2) in compiled code
+        (`control.lockstep`), bit-identical to `sample` and `law.step_policy` between its steps;
+        returns `limit` (0 where MuJoCo's C functions are not found). Arguments as
+        `LeaderReference.run_steady`."""
+        steps = step_functions()
+        if steps is None:
+            return 0
+        interpolate = self.mode == "interpolate" and self._span > 0.0
+        t_last = self._t_last if self._t_last is not None else 0.0
+        law.note_saturated(policy_substeps(steps, follower, limit, step0, dt, law.policy_args, law.noise_block(limit), law.index,
+                                           interpolate, self._start, self._target, self._now, t_last, self._span))
+        return limit
 
     def sample(self, t: float) -> np.ndarray:
         """Leader response at time t (s): a [16] view (angles rad, torques N*m), valid until the next

@@ -111,6 +111,10 @@ class TaskEnv(ManipulationEnv):
         task_cfg: the task config (mapping with the keys of conf/task/*.yaml); None takes the
             packaged one (`ssm_imitation.config.default_config("task", task_name)`).
         control_period: model period (s) overriding task_cfg["control_period"] (e.g. 0.025).
+        compiled_substeps: run substeps in compiled code where the reference can (teleoperation
+            between the operator's events, a policy past a period's first substep;
+            `ssm_imitation.control.lockstep`, bit-identical to Python's); False runs each one
+            through Python (the reference path, for comparison).
     Subclasses set `task_name` and, for object tasks, build `self.item` in `_load_objects`.
     """
 
@@ -151,7 +155,9 @@ class TaskEnv(ManipulationEnv):
         *,
         task_cfg=None,
         control_period: float | None = None,
+        compiled_substeps: bool = True,
     ):
+        self.compiled_substeps = bool(compiled_substeps)
         self._check_pairing(robots, controller_configs, gripper_types)
         if task_cfg is None:
             from ssm_imitation.config import default_config
@@ -178,6 +184,7 @@ class TaskEnv(ManipulationEnv):
         self.item_name = None
         self.fixture = None  # the target the item goes into or onto (MujocoXMLObject), moved per trial; None: none
         self.history = detect.TrialHistory()
+        self._box_cache = None  # `_boxes`, per trial
         super().__init__(
             robots=robots,
             env_configuration=env_configuration,
@@ -331,6 +338,7 @@ class TaskEnv(ManipulationEnv):
 
     def _reset_internal(self):
         super()._reset_internal()
+        self._box_cache = None
         if self.deterministic_reset:  # robosuite's reset_from_xml_string: the loaded model is the scene
             self.scene = None
         else:
@@ -345,6 +353,7 @@ class TaskEnv(ManipulationEnv):
     def _apply_scene(self, scene: Scene) -> None:
         """Place the target and the item and set the item's mass and friction for this trial."""
         m = self.sim.model
+        self._box_cache = None
         if self._fixture_body is not None:
             m.body_pos[self._fixture_body] = self._fixture_home + np.array([*scene.target_offset, scene.target_height])
         if self.item is not None:
@@ -380,19 +389,28 @@ class TaskEnv(ManipulationEnv):
         track = self.item is not None
         # robosuite's substep (sim.step1, _pre_action, sim.step2) with its lookups hoisted: one robot,
         # its action checked above; past the first substep (the policy step) robot.control under
-        # BILATERAL runs only the part controller, so that is called directly.
+        # BILATERAL runs only the part controller, so that is called directly, or runs whole
+        # substeps in compiled code up to the next bookkeeping where the reference can (run_steady).
         model, data = raw_model(self.sim), raw_data(self.sim)
         step1, step2 = mujoco.mj_step1, mujoco.mj_step2
         robot = self.robots[0]
-        run = robot.composite_controller.part.run_controller
-        for i in range(n):
-            step1(model, data)
-            if i == 0:
-                robot.control(action, policy_step=True)
-            else:
-                run()
-            step2(model, data)
-            self._substep += 1
+        part = robot.composite_controller.part
+        run, steady = part.run_controller, (part.run_steady if part.steady and self.compiled_substeps else None)
+        i = 0
+        while i < n:
+            k = 0
+            if i > 0 and steady is not None:
+                k = steady(min(n - i, track_every - self._substep % track_every) if track else n - i)
+            if k == 0:
+                step1(model, data)
+                if i == 0:
+                    robot.control(action, policy_step=True)
+                else:
+                    run()
+                step2(model, data)
+                k = 1
+            i += k
+            self._substep += k
             if track and self._substep % track_every == 0:
                 self._track()
         self.cur_time = self._substep * self.model_timestep
@@ -498,15 +516,29 @@ class TaskEnv(ManipulationEnv):
 
     def _over_target(self, pos: np.ndarray) -> bool:
         """Whether an object centre at `pos` (m, world) is above the task's target footprint."""
-        raise NotImplementedError
+        centre, half = self._boxes()[0]
+        return detect.inside_box(pos[:2], centre, half)
+
+    def _in_target(self, pos: np.ndarray) -> bool:
+        """Whether an object centre at `pos` (m, world) rests in the task's target."""
+        centre, half = self._boxes()[1]
+        return detect.inside_box(pos, centre, half)
 
     def target_centre(self) -> np.ndarray:
         """World point (m) where the object's centre rests when it stands upright in the target."""
         raise NotImplementedError(f"{type(self).__name__} has no target")
 
-    def _in_target(self, pos: np.ndarray) -> bool:
-        """Whether an object centre at `pos` (m, world) rests in the task's target."""
+    def _target_boxes(self) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+        """This trial's target as world-axis-aligned boxes (centre, half size; m, world): the
+        footprint an object centre is over ([2]), and where it rests in the target ([3])."""
         raise NotImplementedError(f"{type(self).__name__} has no target")
+
+    def _boxes(self) -> tuple[tuple[list, list], tuple[list, list]]:
+        """`_target_boxes` in plain floats, computed once a trial (the fixture moves only at reset;
+        the bookkeeping asks at 100 Hz)."""
+        if self._box_cache is None:
+            self._box_cache = tuple((np.asarray(c, float).tolist(), np.asarray(h, float).tolist()) for c, h in self._target_boxes())
+        return self._box_cache
 
     def object_state(self) -> detect.ObjectState:
         """The item's state for the detectors, from the current simulation state."""

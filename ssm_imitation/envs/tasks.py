@@ -11,7 +11,6 @@ from robosuite.models.objects import MujocoXMLObject
 from robosuite.utils.mjcf_utils import array_to_string
 
 from ssm_imitation.envs.base import RESTING_TOLERANCE, TaskEnv
-from ssm_imitation.envs.detect import inside_box
 from ssm_imitation.task_files import task_asset
 
 OBJECT_KEYS = (*TaskEnv.required_keys, "object_pos", "tilt_limit", "release_angle")  # object tasks' config
@@ -82,11 +81,9 @@ class CupPlacing(TaskEnv):
     def target_centre(self):
         return self.target_pos - self.item_bottom  # upright resting centre
 
-    def _in_target(self, pos):
-        return inside_box(pos, self.target_centre(), [self.target_half_side, self.target_half_side, RESTING_TOLERANCE])
-
-    def _over_target(self, pos):
-        return inside_box(pos[:2], self.target_pos[:2], [self.target_half_side] * 2)
+    def _target_boxes(self):
+        half = self.target_half_side
+        return (self.target_pos[:2], [half, half]), (self.target_centre(), [half, half, RESTING_TOLERANCE])
 
     def anchors(self):
         """Nominal places (m, world): the cup's underside, the target surface's centre."""
@@ -130,11 +127,8 @@ class CaseLoading(TaskEnv):
     def target_centre(self):
         return self.case_floor_top - self.item_bottom  # upright resting centre on the floor
 
-    def _in_target(self, pos):
-        return inside_box(pos, self.target_centre(), [*self.case_inner_half, RESTING_TOLERANCE])
-
-    def _over_target(self, pos):
-        return inside_box(pos[:2], self.case_floor_top[:2], self.case_inner_half)
+    def _target_boxes(self):
+        return (self.case_floor_top[:2], self.case_inner_half), (self.target_centre(), [*self.case_inner_half, RESTING_TOLERANCE])
 
     def anchors(self):
         """Nominal places (m, world): the box's underside, the case's inner floor centre."""

@@ -55,7 +55,7 @@ class LeaderArm:
         if qadr != list(range(N_AXES)) or dadr != list(range(N_AXES)):
             raise RuntimeError(f"leader axes are expected first in qpos/qvel, got {qadr} / {dadr}")
         self._mimic_q = self.model.joint(FINGER_B).qposadr[0]
-        self._tau_ext = self.data.qfrc_applied[:N_AXES]
+        self.tau_ext = self.data.qfrc_applied[:N_AXES]  # N*m, the external torque on the axes (a view)
         self.q = self.data.qpos[:N_AXES]  # views into the data
         self.qd = self.data.qvel[:N_AXES]
         self._begun = False
@@ -89,10 +89,15 @@ class LeaderArm:
             mujoco.mj_step1(self.model, self.data)
             self._begun = True
 
+    @property
+    def begun(self) -> bool:
+        """Whether the current step's step1 has run (`begin_step`, or `reset`'s forward pass)."""
+        return self._begun
+
     def step(self, tau_ext: np.ndarray) -> None:
         """Advance one timestep with the bilateral torque in `data.ctrl` plus `tau_ext` (N*m, [8])."""
         self.begin_step()
-        self._tau_ext[:] = tau_ext
+        self.tau_ext[:] = tau_ext
         mujoco.mj_step2(self.model, self.data)
         self._begun = False
 

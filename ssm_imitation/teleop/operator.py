@@ -55,10 +55,10 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
-from numba import njit
 from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation, Slerp
 
+from ssm_imitation.control.lockstep import impedance
 from ssm_imitation.keys import N_AXES
 from ssm_imitation.teleop.ik import SiteIK
 from ssm_imitation.teleop.plan import GRIP, Plan, Segment
@@ -85,18 +85,6 @@ def min_jerk_accel(s: np.ndarray) -> np.ndarray:
     """d^2/ds^2 of `min_jerk`."""
     s = np.clip(s, 0.0, 1.0)
     return 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s)
-
-
-@njit(cache=True)
-def _impedance(i, q, qd, grip_moment, tau, integral, q_ref, qd_ref, tau_ff, k, d, ki_dt, i_max, tau_max):
-    """tau = tau_ff + K e + D e' + I at row i of the move's reference (I += ki_dt e, both clipped);
-    the gripper clipped to the grip moment."""
-    for a in range(tau.shape[0]):
-        e = q_ref[i, a] - q[a]
-        integral[a] = min(max(integral[a] + ki_dt[a] * e, -i_max[a]), i_max[a])
-        tau[a] = min(max(tau_ff[i, a] + k[a] * e + d[a] * (qd_ref[i, a] - qd[a]) + integral[a], -tau_max[a]), tau_max[a])
-    g = tau.shape[0] - 1
-    tau[g] = min(max(tau[g], -grip_moment), grip_moment)
 
 
 @dataclass
@@ -358,7 +346,7 @@ class Operator:
         qpos1[self.axis_qpos[GRIPPER]] = g1
         self._q, self._qd, self._path, self._n = q, qd, path, n
         self._tau_ff = qdd * self._inertia + np.tanh(qd / FRICTION_SMOOTHING) * self._friction
-        st = self.s  # `_impedance`'s arguments after the row, the state and the grip moment, packed once a move
+        st = self.s  # `impedance`'s arguments after the row, the state and the grip moment, packed once a move
         self._impedance_args = (self._tau, self._integral, q, qd, self._tau_ff, st.stiffness, st.damping, self._ki_dt,
                                 st.integral_max, st.max_torque)
         self._end = (p1, r1, qpos1, g1)
@@ -369,20 +357,20 @@ class Operator:
         if self._t_origin is None:
             self._t_origin = t
         t -= self._t_origin
-        i = int((t - self._t0) / self.dt + 0.5)
+        i = self._row(t)
         if i >= self._n and np.isfinite(self._move.duration_s):
             self._start_move(self._t0 + (self._n - 1) * self.dt)
-            i = int((t - self._t0) / self.dt + 0.5)
+            i = self._row(t)
         i = min(max(i, 0), self._n - 1)
         self._calls += 1
         if self._calls % self._monitor_every == 0:
             if self._move.watch:
                 self._monitor(t, q, i)
-                i = min(max(int((t - self._t0) / self.dt + 0.5), 0), self._n - 1)
+                i = min(max(self._row(t), 0), self._n - 1)
             elif self.s.perturbation_rate_hz > 0:
                 self._maybe_push(t)
         grip = self.grip_moment if self._gripping else np.inf
-        _impedance(i, q, qd, grip, *self._impedance_args)
+        impedance(i, q, qd, grip, *self._impedance_args)
         if self._push_left > 0:
             if self._push_on_hand:
                 self._tau += self._push
@@ -394,6 +382,30 @@ class Operator:
             self.follower_push[:] = 0.0
             self._follower_pushed = False
         return self._tau
+
+    def take_steady(self, step0: int, dt: float, limit: int) -> tuple[int, tuple | None]:
+        """Claim the next k <= `limit` calls, at t = (step0 + j) dt (s), j < k, when they are the
+        impedance alone (no move change, contact check or push): returns k and the `hand` argument
+        of `control.lockstep.teleop_substeps`, which must then run them (the torque lands in the
+        operator's torque array). (0, None) when the next call needs Python."""
+        if self._t_origin is None or self._push_left > 0 or self._follower_pushed:
+            return 0, None
+        k = limit
+        if self._move.watch or self.s.perturbation_rate_hz > 0:  # the next contact check / push draw
+            k = min(k, (self._monitor_every - (self._calls + 1) % self._monitor_every) % self._monitor_every)
+        if np.isfinite(self._move.duration_s):  # before the first call past the move's last row
+            k = min(k, self._n - self._row(step0 * dt - self._t_origin))
+            while k > 0 and self._row((step0 + k - 1) * dt - self._t_origin) >= self._n:
+                k -= 1
+        if k <= 0:
+            return 0, None
+        self._calls += k
+        grip = self.grip_moment if self._gripping else np.inf
+        return k, (self._t_origin, self._t0, self.dt, self._n, grip, self._impedance_args)
+
+    def _row(self, t: float) -> int:
+        """The current move's reference row at t (s since the plan's start), unclipped."""
+        return int((t - self._t0) / self.dt + 0.5)
 
     @property
     def segment(self) -> str:
