@@ -37,7 +37,7 @@ from ssm_imitation.robot import LeaderArm
 
 class StillOperator:
     """An operator who holds the leader still (zero torque, N*m): in compiled runs, a joint
-    impedance with zero gains (`take_steady`, as `ssm_imitation.teleop.Operator` has)."""
+    impedance with zero gains (`take_steady`, as `ssm_imitation.teleop.operator.Operator` has)."""
 
     def __init__(self):
         self.tau = np.zeros(8)

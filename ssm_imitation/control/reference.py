@@ -40,8 +40,8 @@ class Leader(Protocol):
 
 class Operator(Protocol):
     """The person at the leader. An operator may also have `take_steady(step0, dt, limit) -> (k,
-    hand)` (ssm_imitation.teleop.Operator has): then the runs of calls that are its joint impedance
-    alone run in compiled code (`LeaderReference.run_steady`)."""
+    hand)`, as ssm_imitation.teleop.operator.Operator has: then the runs of calls that are its
+    joint impedance alone run in compiled code (`LeaderReference.run_steady`)."""
 
     def torque(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Torque (N*m, [8]) the person applies to the leader's axes at time t (s), given its state
