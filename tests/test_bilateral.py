@@ -455,7 +455,7 @@ def test_bad_input_is_rejected(env):
 
 
 @pytest.mark.parametrize("mode", ["hold", "interpolate"])
-def test_compiled_policy_substeps_are_the_python_path(mode):
+def test_compiled_policy_substeps_are_the_python_path(mode, monkeypatch):
     """Under a policy, `TaskEnv.step` runs the substeps after the first in compiled code
     (`control.lockstep`): the same states, signals and saturation flags as every substep through
     Python, with torque noise, and with commands far enough to saturate."""
@@ -467,31 +467,26 @@ def test_compiled_policy_substeps_are_the_python_path(mode):
     runs, compiled = {}, []
     real = BilateralJointController.run_steady
 
-    def counted(self, limit):
-        k = real(self, limit)
-        compiled.append(k)
-        return k
+    def counted(self, limit):  # how many substeps ran compiled
+        compiled.append(real(self, limit))
+        return compiled[-1]
 
+    monkeypatch.setattr(BilateralJointController, "run_steady", counted)
     for flag in (True, False):
         env = make_env(cfg.task, cfg.bilateral, seed=0)
         env.compiled_substeps = flag
-        BilateralJointController.run_steady = counted
-        try:
-            env.reset(seed=4)
-            ctrl = env.robots[0].composite_controller
-            ctrl.set_reference(PolicyReference(mode))
-            q0 = ctrl.signals()[("follower", "pos")]
-            rows = []
-            for k in range(12):
-                far = 1.2 if k in (3, 4) else 0.15  # rad: periods 3-4 drive axis 1 into its torque limit
-                action = np.concatenate([q0 + far * np.sin(0.7 * k + np.arange(8)), 0.1 * np.cos(np.arange(8) + k)])
-                env.step(action)
-                s = ctrl.signals()
-                rows.append(np.concatenate([env.sim.get_state().flatten(), s[("follower", "torque")], [env.history.saturated_periods]]))
-            runs[flag] = np.array(rows)
-        finally:
-            BilateralJointController.run_steady = real
-            env.close()
+        env.reset(seed=4)
+        ctrl = env.robots[0].composite_controller
+        ctrl.set_reference(PolicyReference(mode))
+        q0 = ctrl.signals()[("follower", "pos")]
+        rows = []
+        for k in range(12):
+            far = 1.2 if k in (3, 4) else 0.15  # rad: periods 3-4 drive axis 1 into its torque limit
+            env.step(np.concatenate([q0 + far * np.sin(0.7 * k + np.arange(8)), 0.1 * np.cos(np.arange(8) + k)]))
+            torque = ctrl.signals()[("follower", "torque")]
+            rows.append(np.concatenate([env.sim.get_state().flatten(), torque, [env.history.saturated_periods]]))
+        runs[flag] = np.array(rows)
+        env.close()
     assert sum(compiled) >= 12 * 45  # the compiled path ran (all but the first substep of each period)
     assert runs[True][-1, -1] >= 1  # some period saturated
     np.testing.assert_array_equal(runs[True], runs[False])

@@ -277,7 +277,7 @@ PUSH = "collect.operator.variation.perturbation."
     ["task=case_loading", "bilateral.torque_noise_std=0.01", f"{PUSH}rate_hz=2.0"],
     ["task=cup_placing", f"{PUSH}rate_hz=2.0", f"{PUSH}target=follower"],
 ], ids=["case-noise-hand-pushes", "cup-follower-pushes"])
-def test_compiled_substeps_are_the_python_path(tmp_path, extra):
+def test_compiled_substeps_are_the_python_path(tmp_path, extra, monkeypatch):
     """Teleoperation substeps run in compiled code between the operator's events
     (`control.lockstep`: its moves, contact checks and pushes stay in Python) give the very trial
     of every substep through Python: states, signals, the operator's corrections and pushes."""
@@ -289,18 +289,15 @@ def test_compiled_substeps_are_the_python_path(tmp_path, extra):
     compiled = []
     real = BilateralJointController.run_steady
 
-    def counted(self, limit):
+    def counted(self, limit):  # how many substeps ran compiled
         compiled.append(real(self, limit))
         return compiled[-1]
 
+    monkeypatch.setattr(BilateralJointController, "run_steady", counted)
     attempts = {}
     for flag in (True, False):
         session.env.compiled_substeps = flag
-        BilateralJointController.run_steady = counted
-        try:
-            attempts[flag] = session.run(5)
-        finally:
-            BilateralJointController.run_steady = real
+        attempts[flag] = session.run(5)
     fast, slow = attempts[True], attempts[False]
     substeps = (fast.td.batch_size[0] - 1) * 50
     assert sum(compiled) > 0.6 * substeps  # most substeps ran compiled
