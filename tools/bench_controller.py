@@ -55,6 +55,11 @@ class SineOperator:
         self.target = self.q0.copy()
         self.tau = np.zeros_like(self.q0)
         self._d = np.zeros_like(self.q0)
+        # `take_steady`'s impedance: reference rows, zero rates and feedforward, no integral, gains
+        self._rows, self._still = np.zeros((SUBSTEPS, 8)), np.zeros((SUBSTEPS, 8))
+        self._integral = np.zeros(8)
+        self._gains = np.zeros((5, 8))  # K, D, ki_dt, i_max, tau_max
+        self._gains[0], self._gains[1], self._gains[4] = 5.0, 0.5, np.inf
 
     def torque(self, t, q, qd):
         np.multiply(self.amp, math.sin(2 * math.pi * 0.25 * t), out=self.target)
@@ -68,13 +73,6 @@ class SineOperator:
     def take_steady(self, step0, dt, limit):
         """The next `limit` calls as a joint impedance (`control.lockstep.impedance`: K 5, D 0.5,
         no integral, no clip) toward the sine sampled at their times, one row per call."""
-        if getattr(self, "_rows", None) is None or self._rows.shape[0] < limit:
-            self._rows = np.zeros((limit, 8))
-            self._still = np.zeros((limit, 8))
-            self._integral = np.zeros(8)
-            gains = np.zeros((5, 8))
-            gains[0], gains[1], gains[4] = 5.0, 0.5, np.inf
-            self._gains = gains
         t = (step0 + np.arange(limit)) * dt
         np.multiply(np.sin(2 * math.pi * 0.25 * t)[:, None], self.amp, out=self._rows[:limit])
         self._rows[:limit] += self.q0

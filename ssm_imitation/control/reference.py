@@ -66,6 +66,7 @@ class LeaderReference:
         self.operator = operator
         self.operator_torque = np.zeros(N_AXES)  # N*m, the last torque applied by the operator (its array)
         self._follower_external = follower_external
+        self._take_steady = getattr(operator, "take_steady", None)  # for `run_steady`, found once
 
     def reset(self, q0: np.ndarray) -> None:
         """Leader at rest at the follower's pose `q0` (rad, [8])."""
@@ -86,12 +87,11 @@ class LeaderReference:
         while the operator claims them (`take_steady`); returns how many ran (0: none could).
         step0: the controller's substep count (the first runs at t = step0 dt, s); follower: the
         addresses of its model and data (int64 [2], `simulation.addresses`)."""
-        take = getattr(self.operator, "take_steady", None)
         steps = step_functions()
         leader = self.leader
-        if take is None or steps is None or leader.begun:
+        if self._take_steady is None or steps is None or leader.begun:
             return 0
-        k, hand = take(step0, dt, limit)
+        k, hand = self._take_steady(step0, dt, limit)
         if k == 0:
             return 0
         arms = np.array((follower[0], follower[1], *addresses(leader.model, leader.data)), dtype=np.int64)

@@ -369,8 +369,7 @@ class Operator:
                 i = min(max(self._row(t), 0), self._n - 1)
             elif self.s.perturbation_rate_hz > 0:
                 self._maybe_push(t)
-        grip = self.grip_moment if self._gripping else np.inf
-        impedance(i, q, qd, grip, *self._impedance_args)
+        impedance(i, q, qd, self._grip_limit, *self._impedance_args)
         if self._push_left > 0:
             if self._push_on_hand:
                 self._tau += self._push
@@ -400,8 +399,12 @@ class Operator:
         if k <= 0:
             return 0, None
         self._calls += k
-        grip = self.grip_moment if self._gripping else np.inf
-        return k, (self._t_origin, self._t0, self.dt, self._n, grip, self._impedance_args)
+        return k, (self._t_origin, self._t0, self.dt, self._n, self._grip_limit, self._impedance_args)
+
+    @property
+    def _grip_limit(self) -> float:
+        """N*m, the bound of the gripper axis's torque: the grip moment while gripping, else none."""
+        return self.grip_moment if self._gripping else np.inf
 
     def _row(self, t: float) -> int:
         """The current move's reference row at t (s since the plan's start), unclipped."""
