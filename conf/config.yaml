@@ -4,6 +4,7 @@ defaults:
   - scene: varied
   - window: w20
   - a_init: learned
+  - objective: absolute
   - bilateral: default
   - data: default
   - collect: default

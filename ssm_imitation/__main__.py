@@ -119,7 +119,7 @@ def run(cfg: DictConfig, run_dir: Path, choices: dict, records: dict[str, str] |
         if lender is not None:
             log.info("train: the same training (key %s) finished in %s; taken from there", key, lender)
         result = train(cfg.train, cfg.model, cfg.window, demos, run_dir, seed=seed, key=key, record=resolved(cfg),
-                       logger=logger)
+                       logger=logger, objective=cfg.get("objective"))
         policy = result.model
         trained = metrics.get("train") or {}
         lender = lender or (trained.get("borrowed_from") if trained.get("key") == key else None)

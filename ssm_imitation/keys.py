@@ -19,6 +19,7 @@ PIXELS = "pixels"  # ("pixels", camera): [H, W, 3] uint8 camera image (TorchRL e
 
 OBSERVATION = "observation"  # [16] model input: follower signals named by config (default pos, torque)
 ACTION = "action"  # [16] model output: leader pos (rad) and torque (N*m), `horizon` steps ahead
+ACTION_CHUNK = "action_chunk"  # [chunk, 16] the leader over the next `chunk` periods (row 0 = ACTION), chunked prediction
 ACTION_SIGNALS = (POS, TORQUE)  # ACTION = cat of the leader's signals in this order (8 + 8)
 SIM_STATE = "sim_state"  # [1 + nq + nv] float64 MuJoCo state of the follower's scene (time, qpos, qvel), robosuite's sim.get_state().flatten()
 IS_INIT = "is_init"  # [1] bool, first step of an episode (TorchRL's InitTracker key)
@@ -38,6 +39,8 @@ TRANSFORMER_FILL = "recurrent_state_fill"  # [1] int64, how many context rows ar
 REPLAY_STEP = "recurrent_state_step"  # [1] int64, control periods since the episode start (calibration baselines)
 FEATURES = "features"  # an encoder's hidden features inside its own tensordict (LSTM output before the head)
 LPF_STATE = "recurrent_state_lpf"  # [16] low-pass filtered action of the previous step (evaluate.lpf_tau)
+ENSEMBLE_STATE = "recurrent_state_ensemble"  # [chunk - 1, 16] weighted mean of the earlier chunks' commands for the next periods
+ENSEMBLE_COUNT = "recurrent_state_ensemble_count"  # [1] int64, periods since the episode started (capped at chunk - 1)
 
 
 # Why a trial failed (the task envs detect them, the closed-loop evaluation tallies them), in this order.

@@ -35,8 +35,10 @@ EXPERIMENTS = sorted(str(p.relative_to(conf_dir() / "experiment").with_suffix(""
                      (conf_dir() / "experiment").rglob("*.yaml"))
 
 
-# a_init options other than the default are Mamba's (the others: test_app, test_a_init_on_a_model_without_one)
-SHIPPED = [(g, o, m) for g, o in GROUP_OPTIONS for m in MODELS if g != "a_init" or m == "mamba" or o == "learned"]
+# a_init options other than the default are Mamba's (the others: test_app, test_a_init_on_a_model_without_one);
+# a learned objective is an encoder's (a blind replay's refusal: test_objective)
+SHIPPED = [(g, o, m) for g, o in GROUP_OPTIONS for m in MODELS if (g != "a_init" or m == "mamba" or o == "learned")
+           and (g != "objective" or not m.startswith("replay") or o == "absolute")]
 
 
 @pytest.mark.parametrize("group,option,model", SHIPPED, ids=[f"{m}-{g}={o}" for g, o, m in SHIPPED])

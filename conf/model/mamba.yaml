@@ -18,3 +18,5 @@ a_init: ${a_init}  # A initialisation and whether it is learned (conf/a_init)
 scan: auto         # sequence-mode selective scan: numba (CPU), torch (chunked, any device), auto (numba on the CPU, torch on a GPU)
 # +model.skips=false: a diagnostic without the blocks' residual and D skip (their linear paths from
 # input to output; README, "Closed-loop robustness"); absent = true
+chunk: ${objective.chunk}                    # periods predicted per step (conf/objective)
+ensemble_decay: ${objective.ensemble_decay}  # temporal ensembling weight of the executed command

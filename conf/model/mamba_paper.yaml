@@ -13,3 +13,5 @@ dropout: 0.25      # between the output linear layers (retention 0.75)
 dt_rank: auto      # rank of the delta projection (auto = ceil(d_model / 16))
 a_init: ${a_init}  # A initialisation and whether it is learned (conf/a_init)
 scan: auto         # sequence-mode selective scan: numba (CPU), torch (chunked, any device), auto (numba on the CPU, torch on a GPU)
+chunk: ${objective.chunk}                    # periods predicted per step (conf/objective)
+ensemble_decay: ${objective.ensemble_decay}  # temporal ensembling weight of the executed command

@@ -9,3 +9,5 @@ d_ff: 128          # feed-forward width
 dropout: 0.25      # attention and residual dropout
 context: ${window.length}   # attention window (steps); null = the whole episode (up to max_len)
 max_len: ${task.max_steps}  # episode limit (control periods): with context null the capacity is max_len + 1 observations
+chunk: ${objective.chunk}                    # periods predicted per step (conf/objective)
+ensemble_decay: ${objective.ensemble_decay}  # temporal ensembling weight of the executed command

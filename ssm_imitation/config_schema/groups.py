@@ -240,6 +240,17 @@ def host_port(v: str) -> str:
     return v
 
 
+class Objective(Group):
+    """conf/objective/*.yaml: what the encoder predicts and on which loop (train/objective.py)."""
+
+    name: Name
+    target: Literal["absolute", "motion"]  # the leader's signals, or their motion relative to the follower
+    chunk: Count  # periods predicted at once (executed through temporal ensembling)
+    ensemble_decay: NonNegative  # ensembling weight exp(-m i) of the i-th oldest prediction
+    rollout: Count  # periods of its own commands the loss sees through the closed loop; 1 = teacher forcing
+    keyframe_weight: NonNegative = 0.0  # extra loss weight where the leader's motion changes; 0 = off
+
+
 class Evaluate(Group):
     trials: Count
     split: Literal["test", "validation"]  # trial seed stream
@@ -270,6 +281,8 @@ class Run(Group):
 class EncoderArgs(Group):
     obs_dim: Count
     act_dim: Count
+    chunk: Count = 1  # periods predicted per step (objective.chunk)
+    ensemble_decay: NonNegative = 0.0  # temporal ensembling weight of the executed command (objective.ensemble_decay)
 
 
 class MambaArgs(EncoderArgs):
@@ -397,6 +410,7 @@ GROUPS: dict[str, type[Group] | Dispatch] = {
     "data": Data,
     "collect": Collect,
     "train": Train,
+    "objective": Objective,
     "evaluate": Evaluate,
     "model": Dispatch("_target_", ENCODERS, consumed=True),
     "study": Study,
@@ -451,6 +465,22 @@ def _a_init_needs_mamba(c: dict, choices: dict):
     if "a_init" not in ENCODERS[c["model"]["_target_"]].model_fields and chosen not in (None, default_choice("a_init")):
         yield Problem("a_init", chosen, f"sets Mamba's A matrix, but model {choices.get('model', c['model']['_target_'])} "
                                         "has none; drop the a_init override or use +model=mamba")
+
+
+@rule("model", "objective")
+def _objective_needs_a_trained_encoder(c: dict, choices: dict):
+    if c["model"]["_target_"] == "ssm_imitation.models.Replay":
+        o = c["objective"]
+        for key, plain in (("target", "absolute"), ("chunk", 1), ("rollout", 1), ("keyframe_weight", 0.0)):
+            if o[key] != plain:
+                yield Problem(f"objective.{key}", o[key], f"must be {plain} for a blind replay (it learns nothing); "
+                                                          "use objective=absolute")
+
+
+@rule("model", "collect", "objective")
+def _motion_needs_the_angles(c: dict, choices: dict):
+    if c["objective"]["target"] == "motion" and "pos" not in c["collect"]["obs_signals"]:
+        yield Problem("objective.target", "motion", "needs the follower angles in collect.obs_signals (pos)")
 
 
 @rule("window", "task")

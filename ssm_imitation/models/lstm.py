@@ -17,18 +17,19 @@ from ssm_imitation.models.base import Encoder
 
 
 class LSTM(Encoder):
-    """LSTM encoder; kwargs are conf/model/lstm.yaml (`hidden` units, `num_layers`, `dropout`)."""
+    """LSTM encoder; kwargs are conf/model/lstm.yaml (`hidden` units, `num_layers`, `dropout`; `chunk` and
+    `ensemble_decay`: `Encoder`)."""
 
     carries_state = True
 
     def __init__(self, obs_dim: int = 16, act_dim: int = 16, hidden: int = 50, num_layers: int = 2,
-                 dropout: float = 0.25):
+                 dropout: float = 0.25, chunk: int = 1, ensemble_decay: float = 0.0):
         self.hidden, self.num_layers = int(hidden), int(num_layers)
-        super().__init__(obs_dim, act_dim)
+        super().__init__(obs_dim, act_dim, chunk, ensemble_decay)
         self.lstm = LSTMModule(input_size=self.obs_dim, hidden_size=self.hidden, num_layers=self.num_layers,
                                dropout=dropout if self.num_layers > 1 else 0.0,
                                in_keys=[FEATURES, LSTM_H, LSTM_C], out_keys=[FEATURES, (NEXT, LSTM_H), (NEXT, LSTM_C)])
-        self.head = nn.Linear(self.hidden, self.act_dim)
+        self.head = nn.Linear(self.hidden, self.out_dim)
 
     def state_spec(self):
         shape = (self.num_layers, self.hidden)

@@ -35,7 +35,7 @@ from torch import nn
 
 from torchrl.modules import recurrent_mode
 
-from ssm_imitation.keys import ACTION, IS_INIT, MAMBA_CONV, MAMBA_SSM, NEXT, OBSERVATION
+from ssm_imitation.keys import ACTION, ACTION_CHUNK, IS_INIT, MAMBA_CONV, MAMBA_SSM, NEXT, OBSERVATION
 from ssm_imitation.models.base import Encoder
 from ssm_imitation.models.selective_scan import _phi, ssm_numba, ssm_torch
 
@@ -152,7 +152,8 @@ class Mamba(Encoder):
 
     def __init__(self, obs_dim: int = 16, act_dim: int = 16, d_model: int = 16, n_blocks: int = 1, d_state: int = 4,
                  d_conv: int = 4, expand: int = 2, gmlp: bool = False, dropout: float = 0.25,
-                 a_init: Mapping | None = None, dt_rank: int | str = "auto", scan: str = "auto", skips: bool = True):
+                 a_init: Mapping | None = None, dt_rank: int | str = "auto", scan: str = "auto", skips: bool = True,
+                 chunk: int = 1, ensemble_decay: float = 0.0):
         if scan not in SCANS:
             raise ValueError(f"scan must be one of {', '.join(SCANS)}, got {scan!r}")
         if min(d_model, n_blocks, d_state, d_conv, expand) < 1:
@@ -160,13 +161,13 @@ class Mamba(Encoder):
         self.n_blocks, self.d_state, self.d_conv = int(n_blocks), int(d_state), int(d_conv)
         self.scan = scan
         self.d_inner = int(expand * d_model)
-        super().__init__(obs_dim, act_dim)
+        super().__init__(obs_dim, act_dim, chunk, ensemble_decay)
         rank = math.ceil(d_model / 16) if dt_rank == "auto" else int(dt_rank)
         self.inp = nn.Linear(self.obs_dim, d_model)
         self.blocks = nn.ModuleList(MambaBlock(d_model, self.d_inner, self.d_state, self.d_conv, rank, bool(gmlp),
                                                a_init, skips=skips) for _ in range(self.n_blocks))
         self.head = nn.Sequential(nn.Linear(d_model, d_model), nn.Dropout(dropout), nn.Linear(d_model, d_model),
-                                  nn.Dropout(dropout), nn.Linear(d_model, self.act_dim))
+                                  nn.Dropout(dropout), nn.Linear(d_model, self.out_dim))
         self._ssm_shape = torch.Size((self.n_blocks, self.d_inner, self.d_state))
         self._conv_shape = torch.Size((self.n_blocks, self.d_inner, self.d_conv - 1))
         self._np_cache = None
@@ -223,10 +224,11 @@ class Mamba(Encoder):
         reset = _array(is_init, (nb,), torch.bool)
         h_in = np.zeros((nb, *self._ssm_shape), np_dtype) if ssm is None else _array(ssm, (nb, *self._ssm_shape), dtype)
         c_in = np.zeros((nb, *self._conv_shape), np_dtype) if conv is None else _array(conv, (nb, *self._conv_shape), dtype)
-        act = np.empty((nb, self.act_dim), np_dtype)
+        act = np.empty((nb, self.out_dim), np_dtype)
         h_out, c_out = np.empty_like(h_in), np.empty_like(c_in)
         _fused_step(x, reset, h_in, c_in, *args[2:], act, h_out, c_out)
-        act = torch.from_numpy(act.reshape(*shape, self.act_dim))
+        chunk = torch.from_numpy(act.reshape(*shape, self.chunk, self.act_dim))
+        act = chunk[..., 0, :]
         h_out = torch.from_numpy(h_out.reshape(*shape, *self._ssm_shape))
         c_out = torch.from_numpy(c_out.reshape(*shape, *self._conv_shape))
         nxt = get(NEXT, None) if plain else None
@@ -238,6 +240,8 @@ class Mamba(Encoder):
             td.set(ACTION, act)
             td.set((NEXT, MAMBA_SSM), h_out)
             td.set((NEXT, MAMBA_CONV), c_out)
+        if self.chunk > 1:
+            td.set(ACTION_CHUNK, chunk)
         return td
 
     def _kernel_args(self) -> tuple | None:
@@ -257,10 +261,11 @@ class Mamba(Encoder):
                 lambda b: b.x_proj.weight, lambda b: b.dt_proj.weight, lambda b: b.dt_proj.bias,
                 lambda b: b.A_log if learned else b.A_fixed, lambda b: b.D, lambda b: b.out_proj.weight)]
             norm = tuple(v(t) for t in (self.obs_mean, self.obs_std, self.obs_clip.reshape(1), self.act_mean,
-                                        self.act_std, self.act_lo, self.act_hi))
+                                        self.act_std, self.act_lo, self.act_hi, self.act_base))
             head = tuple(v(t) for m in self.head if isinstance(m, nn.Linear) for t in (m.weight, m.bias))
-            self._np_cache = (self.float_dtype, norm[0].dtype, norm, v(self.inp.weight), v(self.inp.bias),
-                              *per_block, learned, bool(blocks[0].gmlp), 1.0 if blocks[0].skips else 0.0, head)
+            self._np_cache = (self.float_dtype, norm[0].dtype, norm, bool(self.act_base.any()), v(self.inp.weight),
+                              v(self.inp.bias), *per_block, learned, bool(blocks[0].gmlp),
+                              1.0 if blocks[0].skips else 0.0, head)
         return self._np_cache
 
     def _apply(self, fn, *args, **kwargs):
@@ -285,18 +290,20 @@ def _array(value: torch.Tensor, shape: tuple, dtype: torch.dtype) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def _fused_step(obs, reset, h_in, c_in, norm, inp_w, inp_b, in_w, conv_w, conv_b, x_w, dt_w, dt_b, a_raw, d_skip,
-                out_w, a_learned, gmlp, residual, head, act, h_out, c_out):
+def _fused_step(obs, reset, h_in, c_in, norm, has_base, inp_w, inp_b, in_w, conv_w, conv_b, x_w, dt_w, dt_b, a_raw,
+                d_skip, out_w, a_learned, gmlp, residual, head, act, h_out, c_out):
     """One eval step of `Mamba` for every batch row, the physical observation to the physical action.
 
     obs [B, obs] physical; reset [B] bool; h_in / h_out [B, n_blocks, d_inner, d_state]; c_in / c_out
-    [B, n_blocks, d_inner, d_conv - 1]; act [B, act] is filled (physical units, rad and N*m). `norm`:
-    obs_mean, obs_std, obs_clip [1], act_mean, act_std, act_lo, act_hi. The per-block arguments are
-    tuples over the blocks (A as A_log when `a_learned`); `residual`: 1.0 with the blocks' residual,
-    0.0 without; `head`: 3 x (weight, bias). The normalisation and the bounds are `Encoder`'s ops
-    in the model's dtype; the layers accumulate in float64.
+    [B, n_blocks, d_inner, d_conv - 1]; act [B, chunk * act] is filled (physical units, rad and N*m,
+    chunk rows then channels). `norm`: obs_mean, obs_std, obs_clip [1], act_mean, act_std [chunk * act],
+    act_lo, act_hi [act], act_base [act, obs] (added to every chunk row where `has_base`). The
+    per-block arguments are tuples over the blocks (A as A_log when `a_learned`); `residual`: 1.0
+    with the blocks' residual, 0.0 without; `head`: 3 x (weight, bias). The normalisation and the
+    bounds are `Encoder`'s ops in the model's dtype; the layers (and the base) accumulate in float64.
     """
-    obs_mean, obs_std, obs_clip, act_mean, act_std, act_lo, act_hi = norm
+    obs_mean, obs_std, obs_clip, act_mean, act_std, act_lo, act_hi, act_base = norm
+    n_act = act_lo.shape[0]
     clip = obs_clip[0]
     nb = obs.shape[0]
     d_model = inp_w.shape[0]
@@ -369,8 +376,14 @@ def _fused_step(obs, reset, h_in, c_in, norm, inp_w, inp_b, in_w, conv_w, conv_b
             for j in range(d_model):
                 acc += w3[o, j] * v2[j]
             act[b, o] = acc + b3[o]
-            a = act[b, o] * act_std[o] + act_mean[o]
-            act[b, o] = max(min(a, act_hi[o]), act_lo[o])
+            r = o % n_act
+            act[b, o] = act[b, o] * act_std[o] + act_mean[o]
+            if has_base:
+                s = 0.0
+                for j in range(obs.shape[1]):
+                    s += act_base[r, j] * obs[b, j]
+                act[b, o] = act[b, o] + s
+            act[b, o] = max(min(act[b, o], act_hi[r]), act_lo[r])
 
 
 @numba.njit(inline="always", cache=True)

@@ -55,18 +55,19 @@ class Transformer(Encoder):
     carries_state = False
 
     def __init__(self, obs_dim: int = 16, act_dim: int = 16, d_model: int = 32, n_heads: int = 4, n_layers: int = 2,
-                 d_ff: int = 128, dropout: float = 0.25, context: int | None = 20, max_len: int | None = None):
+                 d_ff: int = 128, dropout: float = 0.25, context: int | None = 20, max_len: int | None = None,
+                 chunk: int = 1, ensemble_decay: float = 0.0):
         capacity = context if context is not None else (None if max_len is None else int(max_len) + 1)
         if capacity is None or int(capacity) < 1:
             raise ValueError(f"Transformer needs context >= 1 or, for the whole episode, max_len >= 1; got "
                              f"context={context}, max_len={max_len}")
         self.capacity, self.n_heads = int(capacity), int(n_heads)
-        super().__init__(obs_dim, act_dim)
+        super().__init__(obs_dim, act_dim, chunk, ensemble_decay)
         self.inp = nn.Linear(self.obs_dim, d_model)
         self.register_buffer("positions", sinusoidal_positions(self.capacity, d_model), persistent=False)
         layer = nn.TransformerEncoderLayer(d_model, n_heads, d_ff, dropout, batch_first=True, norm_first=True)
         self.layers = nn.TransformerEncoder(layer, n_layers, norm=nn.LayerNorm(d_model), enable_nested_tensor=False)
-        self.head = nn.Linear(d_model, self.act_dim)
+        self.head = nn.Linear(d_model, self.out_dim)
 
     def state_spec(self):
         return {TRANSFORMER_CONTEXT: ((self.capacity, self.obs_dim), None), TRANSFORMER_FILL: ((1,), torch.int64)}

@@ -1,8 +1,10 @@
-"""The executed policy: `TensorDictSequential(encoder[, LowPassFilter])` that counts its calls and time.
+"""The executed policy: `TensorDictSequential(encoder[, TemporalEnsemble][, LowPassFilter])` that
+counts its calls and time.
 
 It follows TorchRL's recurrent-module conventions (`torchrl.modules.LSTMModule`): the encoder reads
-`observation`, `is_init` and its state keys and writes `action` and ("next", state); the filter's
-state is one more key. `policy_primers(policy)` is TorchRL's `get_primers_from_module`, the
+`observation`, `is_init` and its state keys and writes `action` and ("next", state); an encoder
+with chunked prediction (`chunk` > 1) is followed by its temporal ensembling; the ensemble's and
+the filter's states are more keys. `policy_primers(policy)` is TorchRL's `get_primers_from_module`, the
 `TensorDictPrimer`s an env needs so that a rollout carries every state key.
 """
 
@@ -14,6 +16,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.modules.utils import get_primers_from_module
 
+from ssm_imitation.policy.ensemble import TemporalEnsemble
 from ssm_imitation.policy.lpf import LowPassFilter
 
 
@@ -26,11 +29,12 @@ def execution_period(task_period_s: float, override_s: float | None = None) -> f
 
 
 class ExecutedPolicy(TensorDictSequential):
-    """The encoder, then the low-pass filter when there is one; `calls` and `seconds` (wall time of
-    all calls, s) say what the policy cost a control loop."""
+    """The encoder, then its temporal ensemble and the low-pass filter when there are; `calls` and
+    `seconds` (wall time of all calls, s) say what the policy cost a control loop."""
 
-    def __init__(self, encoder: TensorDictModuleBase, lpf: LowPassFilter | None = None):
-        super().__init__(encoder, *([lpf] if lpf is not None else []))
+    def __init__(self, encoder: TensorDictModuleBase, lpf: LowPassFilter | None = None,
+                 ensemble: TemporalEnsemble | None = None):
+        super().__init__(encoder, *[m for m in (ensemble, lpf) if m is not None])
         self.calls, self.seconds = 0, 0.0
 
     @property
@@ -53,14 +57,17 @@ class ExecutedPolicy(TensorDictSequential):
 
 def make_policy(encoder: TensorDictModuleBase, lpf_tau_s: float | None = None,
                 period_s: float | None = None) -> ExecutedPolicy:
-    """The executed policy of `encoder` (put in eval mode), low-pass filtered with time constant
-    `lpf_tau_s` (s, None = off) at the execution period `period_s` (s)."""
+    """The executed policy of `encoder` (put in eval mode): its chunks temporally ensembled when it
+    predicts several periods (`encoder.chunk`, `encoder.ensemble_decay`), low-pass filtered with time
+    constant `lpf_tau_s` (s, None = off) at the execution period `period_s` (s)."""
     lpf = None
     if lpf_tau_s is not None:
         if period_s is None:
             raise ValueError("a low-pass filter needs the execution period (s)")
         lpf = LowPassFilter(lpf_tau_s, period_s, size=encoder.act_dim)
-    return ExecutedPolicy(encoder.eval(), lpf)
+    chunk = int(getattr(encoder, "chunk", 1))
+    ensemble = TemporalEnsemble(chunk, encoder.ensemble_decay, size=encoder.act_dim) if chunk > 1 else None
+    return ExecutedPolicy(encoder.eval(), lpf, ensemble)
 
 
 def policy_primers(policy: TensorDictModuleBase) -> list:

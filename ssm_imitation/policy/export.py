@@ -11,7 +11,9 @@ The program takes plain tensors, batch B (`batch`, 1 by default): `observation` 
 (follower angles rad, then torques N*m), `is_init` [B, 1] bool (an episode starts: the state
 restarts) and the encoder's state tensors in `state_keys` order, each [B, *shape] (zeros at the
 start); it returns `action` [B, 16] (leader angles rad, torques N*m, physical units: the
-normalisation is inside) and the next state, in the same order. The numbers are those of the
+normalisation is inside) and the next state, in the same order. With chunked prediction the
+state ends with the temporal ensemble's (`recurrent_state_ensemble`, `..._count`) and the action
+is the ensembled command, as in `ssm_imitation.policy.make_policy`. The numbers are those of the
 encoder's step mode (tests compare the actions of whole episodes).
 
     python -m ssm_imitation.serve RUN_FOLDER --export OUT.pt2 [--batch B]
@@ -25,26 +27,50 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from ssm_imitation.keys import ENSEMBLE_COUNT, ENSEMBLE_STATE
+from ssm_imitation.policy.ensemble import ensemble_step, ensemble_weights
+
+
+def step_state_spec(encoder) -> dict:
+    """The program's state: the encoder's, then, with chunked prediction, the temporal ensemble's
+    (state key -> (shape per batch element, dtype; None = the model's float dtype))."""
+    spec = dict(encoder.state_spec())
+    if encoder.chunk > 1:
+        spec[ENSEMBLE_STATE] = ((encoder.chunk - 1, encoder.act_dim), None)
+        spec[ENSEMBLE_COUNT] = ((1,), torch.int64)
+    return spec
+
 
 class StepModule(nn.Module):
-    """The encoder's step on plain tensors: (observation, is_init, *state) -> (action, *next state)."""
+    """The executed step on plain tensors: (observation, is_init, *state) -> (action, *next state);
+    an encoder with chunked prediction runs its temporal ensembling inside (`policy.ensemble`)."""
 
     def __init__(self, encoder):
         super().__init__()
         self.encoder = encoder.eval()
         self.state_keys = list(encoder.state_spec())
+        w, cum = ensemble_weights(encoder.chunk, encoder.ensemble_decay)
+        self.register_buffer("ensemble_w", w.to(encoder.float_dtype), persistent=False)
+        self.register_buffer("ensemble_cum", cum.to(encoder.float_dtype), persistent=False)
 
     def forward(self, observation: torch.Tensor, is_init: torch.Tensor, *state: torch.Tensor):
         enc = self.encoder
-        x = enc.normalize_observation(observation.to(enc.float_dtype))
-        y, nxt = enc.export_step(x, is_init.reshape(-1).to(torch.bool), dict(zip(self.state_keys, state)))
-        return (enc.denormalize_action(y), *(nxt[k] for k in self.state_keys))
+        obs = observation.to(enc.float_dtype)
+        reset = is_init.reshape(-1).to(torch.bool)
+        n = len(self.state_keys)
+        y, nxt = enc.export_step(enc.normalize_observation(obs), reset, dict(zip(self.state_keys, state[:n])))
+        chunk = enc.denormalize_action(y, obs)
+        rest = (nxt[k] for k in self.state_keys)
+        if enc.chunk == 1:
+            return (chunk[:, 0], *rest)
+        action, pending, count = ensemble_step(chunk, reset, state[n], state[n + 1], self.ensemble_w, self.ensemble_cum)
+        return (action, *rest, pending, count)
 
 
 def example_inputs(encoder, batch: int = 1) -> tuple[torch.Tensor, ...]:
     """Zero inputs of the step program: observation [B, obs], is_init [B, 1] (True), the zero state."""
     state = [torch.zeros(batch, *shape, dtype=dtype or encoder.float_dtype)
-             for shape, dtype in encoder.state_spec().values()]
+             for shape, dtype in step_state_spec(encoder).values()]
     return (torch.zeros(batch, encoder.obs_dim, dtype=encoder.float_dtype), torch.ones(batch, 1, dtype=torch.bool),
             *state)
 
@@ -59,7 +85,7 @@ def export_step(encoder, batch: int = 1) -> torch.export.ExportedProgram:
 
 def program_info(encoder, batch: int = 1, control_period_s: float | None = None) -> dict:
     """What a control loop needs to drive the program: state keys, shapes and dtypes, and the period (s)."""
-    spec = encoder.state_spec()
+    spec = step_state_spec(encoder)
     return {"inputs": ["observation", "is_init", *spec], "outputs": ["action", *spec], "batch": int(batch),
             "obs_dim": encoder.obs_dim, "act_dim": encoder.act_dim,
             "state_shapes": {k: [int(batch), *shape] for k, (shape, _) in spec.items()},

@@ -1,8 +1,9 @@
 """Offline behaviour cloning with truncated backpropagation through time (paper III, IV-A).
 
 Inputs are the follower's `observation`, targets the leader's angles and torques `horizon` model
-steps ahead; MSE on signals normalised with statistics of the fitting episodes (stored in the
-model); AdamW. Encoders that carry a state (Mamba, LSTM) run each batch of episodes in chunks of
+steps ahead (absolute, or relative to the follower, over one or `chunk` periods, teacher-forced or
+through the closed loop: the `objective` group, `train/objective.py`); MSE on signals normalised
+with statistics of the fitting episodes (stored in the model); AdamW. Encoders that carry a state (Mamba, LSTM) run each batch of episodes in chunks of
 `window.length` steps and carry the detached state from chunk to chunk; Mamba's state includes
 its convolution buffer, so a chunk sees the d_conv - 1 inputs before it and never padding inside
 an episode. The Transformer runs whole episodes, its `context` limits what it attends to.
@@ -35,7 +36,7 @@ from ssm_imitation.data.atomic import atomic_write_text
 from ssm_imitation.data.batching import make_batch
 from ssm_imitation.data.store import collection_identity
 from ssm_imitation.keys import ACTION, EPISODE, OBSERVATION
-from ssm_imitation.models.sequence import eval_pass, final_state, run_sequence
+from ssm_imitation.models.sequence import final_state, run_sequence
 from ssm_imitation.seeding import derive_seed, numpy_rng
 from ssm_imitation.train.checkpoint import (
     MODEL_FILE,
@@ -46,6 +47,15 @@ from ssm_imitation.train.checkpoint import (
     save_train_state,
 )
 from ssm_imitation.train.device import resolve_device
+from ssm_imitation.train.objective import (
+    ARM_ANGLES,
+    LossPlan,
+    action_base,
+    objective_loss,
+    predicted_chunk,
+    squared_error,
+    target_stats,
+)
 
 log = logging.getLogger(__name__)
 
@@ -54,7 +64,7 @@ LOSS_CSV = "loss_curve.csv"
 LOSS_PNG = "figures/loss_curve.png"
 # Config subtrees that decide what a training run computes (data.root, train.checkpoint_every, and the
 # execution choices train.device and model.scan do not).
-TRAIN_KEY_GROUPS = ("seed", "task", "collect", "bilateral", "data", "model", "window", "a_init", "train")
+TRAIN_KEY_GROUPS = ("seed", "task", "collect", "bilateral", "data", "model", "window", "a_init", "objective", "train")
 
 
 @dataclass
@@ -119,12 +129,15 @@ def split_train_val(train_ids: list[int], val_fraction: float, seed: int) -> tup
     return [i for i in ids if i not in val], val
 
 
-def normalization_stats(episodes, horizon: int) -> tuple[torch.Tensor, ...]:
-    """(obs_mean, obs_std, act_mean, act_std) [16] each over all steps with a target."""
+def normalization_stats(episodes, horizon: int, chunk: int = 1, base: torch.Tensor | None = None
+                        ) -> tuple[torch.Tensor, ...]:
+    """(obs_mean, obs_std [obs], target mean, target std [chunk * 16]) over all steps with a target;
+    the target is the leader less `base` @ observation (`objective.action_base`; None: absolute)."""
     obs = torch.cat([ep[OBSERVATION] for ep in episodes])
-    act = torch.cat([ep[ACTION][horizon:] for ep in episodes])
-    return (obs.mean(0), obs.std(0, unbiased=False).clamp_min(STD_FLOOR),
-            act.mean(0), act.std(0, unbiased=False).clamp_min(STD_FLOOR))
+    if base is None:
+        base = torch.zeros(episodes[0][ACTION].shape[-1], obs.shape[-1])
+    act_mean, act_std = target_stats(episodes, horizon, chunk, base)
+    return obs.mean(0), obs.std(0, unbiased=False).clamp_min(STD_FLOOR), act_mean, act_std.clamp_min(STD_FLOOR)
 
 
 def check_lengths(window_length: int | None, horizon: int, period_s: float, episodes) -> None:
@@ -139,15 +152,11 @@ def check_lengths(window_length: int | None, horizon: int, period_s: float, epis
         raise ConfigError(f"train.horizon={horizon} steps leaves no target in a {shortest}-step episode")
 
 
-def _squared_error(model, pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """Sum of squared errors on normalised signals over the masked steps."""
-    diff = model.normalize_action(pred) - model.normalize_action(target)
-    return diff[mask].pow(2).sum()
-
-
-def _train_epoch(model, optimizer, fit, tc, chunk: int | None, gen: torch.Generator) -> tuple[float, float, int]:
+def _train_epoch(model, optimizer, fit, tc, window: int | None, gen: torch.Generator, plan: LossPlan
+                 ) -> tuple[float, float, int]:
     """One pass over the fitting episodes; returns the mean normalised squared error, the mean
-    global gradient norm before clipping and the number of optimiser steps (one per chunk)."""
+    global gradient norm before clipping and the number of optimiser steps (one per window of
+    `window` steps, None: whole episodes)."""
     model.train()
     order = torch.randperm(len(fit), generator=gen).tolist()
     total, count = 0.0, 0
@@ -155,24 +164,25 @@ def _train_epoch(model, optimizer, fit, tc, chunk: int | None, gen: torch.Genera
     params = [p for p in model.parameters() if p.requires_grad]
     device = model.obs_mean.device
     for start in range(0, len(order), tc.batch_size):
-        batch = make_batch([fit[i] for i in order[start:start + tc.batch_size]], tc.horizon).to(device)
+        batch = make_batch([fit[i] for i in order[start:start + tc.batch_size]], tc.horizon, model.chunk).to(device)
         batch.obs = perturb_inputs(model, batch.obs, tc.robust, gen)
+        weights = plan.weights(batch.targets, batch.masks)
         t_max = batch.obs.shape[1]
-        step = chunk or t_max
+        step = window or t_max
         state: dict = {}
         for s in range(0, t_max, step):
-            mask = batch.mask[:, s:s + step]
-            if not mask.any():  # masks are prefixes: nothing valid beyond this chunk either
+            masks = batch.masks[:, s:s + step]
+            if not masks[..., 0].any():  # masks are prefixes: nothing valid beyond this window either
                 break
-            obs, init = batch.obs[:, s:s + step], batch.is_init[:, s:s + step]
-            out = run_sequence(model, obs, init, state)
-            se = _squared_error(model, out[ACTION], batch.target[:, s:s + step], mask)
-            n = int(mask.sum()) * batch.target.shape[-1]
+            obs, init, targets = batch.obs[:, s:s + step], batch.is_init[:, s:s + step], batch.targets[:, s:s + step]
+            w = None if weights is None else weights[:, s:s + step]
+            se, n, outs = objective_loss(model, obs, init, state, targets, masks, w, plan)
             if float(tc.robust.self_feedback) > 0:  # the same targets from inputs that carry its own predictions
-                fed = feed_back(obs, out[ACTION].detach(), float(tc.robust.self_feedback), int(tc.horizon), gen)
-                se = se + _squared_error(model, run_sequence(model, fed, init, state)[ACTION],
-                                         batch.target[:, s:s + step], mask)
-                n *= 2
+                fed = feed_back(obs, outs[0][ACTION].detach(), float(tc.robust.self_feedback), int(tc.horizon), gen)
+                e, m = squared_error(model, predicted_chunk(model, run_sequence(model, fed, init, state)), targets,
+                                     masks, w)
+                se, n = se + e, n + m
+            out = outs[-1]
             optimizer.zero_grad(set_to_none=True)
             (se / n).backward()
             se = se.detach()
@@ -182,7 +192,7 @@ def _train_epoch(model, optimizer, fit, tc, chunk: int | None, gen: torch.Genera
                 norms.append(float(torch.nn.utils.get_total_norm([p.grad for p in params if p.grad is not None])))
             optimizer.step()
             total, count = total + se.item(), count + n
-            if chunk:
+            if window:
                 state = final_state(model, out)
     return total / count, sum(norms) / len(norms), len(norms)
 
@@ -199,9 +209,6 @@ def perturb_inputs(model, obs: torch.Tensor, robust: DictConfig, gen: torch.Gene
         hidden = (torch.rand(obs.shape[0], 1, obs.shape[2], generator=gen) < drop).to(obs.device)
         obs = torch.where(hidden, model.obs_mean.expand_as(obs), obs)
     return obs
-
-
-ARM_ANGLES = slice(0, 7)  # observation / action channels of the arm's joint angles (rad)
 
 
 def feed_back(obs: torch.Tensor, predicted: torch.Tensor, share: float, horizon: int,
@@ -229,13 +236,18 @@ def execution_bounds(model, fit, horizon: int, robust: DictConfig) -> None:
         model.clip_inputs(float(robust.input_clip))
 
 
-def validation_loss(model, episodes, horizon: int) -> float:
-    """Mean normalised squared error of whole-episode predictions (eval mode)."""
-    batch = make_batch(episodes, horizon).to(model.obs_mean.device)
-    pred = eval_pass(model, batch.obs, batch.is_init)[ACTION]
-    with torch.no_grad():
-        se = _squared_error(model, pred, batch.target, batch.mask)
-    return float(se) / (int(batch.mask.sum()) * batch.target.shape[-1])
+def validation_loss(model, episodes, plan: LossPlan) -> float:
+    """The training objective's mean normalised squared error on whole episodes (eval mode, no gradient)."""
+    batch = make_batch(episodes, plan.horizon, model.chunk).to(model.obs_mean.device)
+    was_training = model.training
+    model.eval()
+    try:
+        with torch.no_grad():
+            se, n, _ = objective_loss(model, batch.obs, batch.is_init, {}, batch.targets, batch.masks,
+                                      plan.weights(batch.targets, batch.masks), plan)
+    finally:
+        model.train(was_training)
+    return float(se) / n
 
 
 def _write_loss_curve(run_dir: Path, history: list[dict]) -> None:
@@ -248,8 +260,11 @@ def _write_loss_curve(run_dir: Path, history: list[dict]) -> None:
 
 
 def train(train_cfg: DictConfig, model_cfg: DictConfig, window_cfg: DictConfig, demos, run_dir: str | Path, *,
-          seed: int, key: str, record: dict, logger=None) -> TrainResult:
+          seed: int, key: str, record: dict, logger=None, objective: DictConfig | None = None) -> TrainResult:
     """Train the encoder of `model_cfg` on `demos` (a `Demos`); checkpoints and loss curves go to `run_dir`.
+
+    `objective` (the `objective` config section; None: absolute targets, teacher-forced) sets what
+    the encoder predicts and the loss (`train/objective.py`); the model's `chunk` comes with `model_cfg`.
 
     `key` (`train_key`) identifies the run for resuming; `record` (the resolved run config, plain
     data) is stored with the weights, so `load_policy` can rebuild the encoder. A finished run of
@@ -273,13 +288,15 @@ def train(train_cfg: DictConfig, model_cfg: DictConfig, window_cfg: DictConfig, 
     try:
         train_seed = int(seed) if tc.seed is None else int(tc.seed)  # a replicate's weights and batch order
         return _fit(tc, model_cfg, window_cfg.length, run_dir, seed=train_seed, key=key, record=record,
-                    ids=(fit_ids, val_ids), episodes=(fit, val), label=demos.meta["task"]["name"], logger=logger)
+                    ids=(fit_ids, val_ids), episodes=(fit, val), label=demos.meta["task"]["name"], logger=logger,
+                    objective=objective, obs_signals=list(demos.meta["collect"]["obs_signals"]))
     finally:
         torch.set_num_threads(threads)
 
 
 def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_dir: Path, *, seed: int, key: str,
-         record: dict, ids, episodes, label: str, logger=None) -> TrainResult:
+         record: dict, ids, episodes, label: str, logger=None, objective: DictConfig | None = None,
+         obs_signals: list[str]) -> TrainResult:
     """The training loop of `train` (resume, epochs, checkpoints, loss curve)."""
     from ssm_imitation.report.figures import plot_loss_curve
 
@@ -287,15 +304,18 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
     device = resolve_device(tc.get("device"))
     torch.manual_seed(derive_seed(seed, "train", "init"))
     model = build_model(model_cfg)  # initialised on the CPU: the same weights whatever the device
-    model.set_normalization(*normalization_stats(fit, int(tc.horizon)))
+    base = action_base("absolute" if objective is None else str(objective.target), obs_signals)
+    model.set_action_base(base)
+    model.set_normalization(*normalization_stats(fit, int(tc.horizon), model.chunk, base))
     execution_bounds(model, fit, int(tc.horizon), tc.robust)
+    plan = LossPlan.of(objective, int(tc.horizon), fit)
     if not any(p.requires_grad for p in model.parameters()):  # nothing to train: fitted on the CPU
-        return _fit_baseline(model, tc, run_dir, key=key, record=record, ids=ids, episodes=episodes)
+        return _fit_baseline(model, tc, run_dir, key=key, record=record, ids=ids, episodes=episodes, plan=plan)
     model.to(device)
     optimizer = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad],
                                   lr=float(tc.lr), weight_decay=float(tc.weight_decay))
     gen = torch.Generator().manual_seed(derive_seed(seed, "train", "shuffle"))
-    chunk = window_length if model.carries_state else None
+    window = window_length if model.carries_state else None
 
     history: list[dict] = []
     best = {"epoch": 0, "val_loss": math.inf, "weights": None}
@@ -328,8 +348,8 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
     for epoch in bar:
         t0 = time.perf_counter()
         lr = float(optimizer.param_groups[0]["lr"])
-        train_loss, grad_norm, steps = _train_epoch(model, optimizer, fit, tc, chunk, gen)
-        val_loss = validation_loss(model, val, int(tc.horizon))
+        train_loss, grad_norm, steps = _train_epoch(model, optimizer, fit, tc, window, gen, plan)
+        val_loss = validation_loss(model, val, plan)
         history.append({"epoch": epoch + 1, "train_loss": train_loss, "val_loss": val_loss,
                         "wall_s": time.perf_counter() - t0, "lr": lr, "grad_norm": grad_norm, "steps": steps})
         if logger is not None:
@@ -365,7 +385,8 @@ def _on_cpu(state: dict) -> dict:
     return {k: v.detach().to("cpu", copy=True) for k, v in state.items()}
 
 
-def _fit_baseline(model, tc: DictConfig, run_dir: Path, *, key: str, record: dict, ids, episodes) -> TrainResult:
+def _fit_baseline(model, tc: DictConfig, run_dir: Path, *, key: str, record: dict, ids, episodes,
+                  plan: LossPlan) -> TrainResult:
     """A model without trainable parameters (a calibration baseline, `models.Replay`) is fitted from
     the fitting demos' targets in one pass, recorded as one epoch with its losses."""
     from ssm_imitation.report.figures import plot_loss_curve
@@ -374,7 +395,7 @@ def _fit_baseline(model, tc: DictConfig, run_dir: Path, *, key: str, record: dic
     horizon = int(tc.horizon)
     t0 = time.perf_counter()
     model.fit([ep[ACTION][horizon:] for ep in fit])
-    history = [{"epoch": 1, "train_loss": validation_loss(model, fit, horizon), "val_loss": validation_loss(model, val, horizon),
+    history = [{"epoch": 1, "train_loss": validation_loss(model, fit, plan), "val_loss": validation_loss(model, val, plan),
                 "wall_s": time.perf_counter() - t0}]
     info = {"train_key": key, "best_epoch": 1, "best_val_loss": history[0]["val_loss"], "epochs_trained": 1,
             "epochs": 1, "complete": True}
