@@ -7,6 +7,10 @@ follower's step1, the held or interpolated reference, the law and its step2. `te
 and `policy_substeps` run such a run in one numba call, calling MuJoCo's C functions
 (`ssm_imitation.simulation.call_step`) in the order and with the operations of the Python path,
 so results are bit-identical to it.
+
+The kernels copy arrays element by element, never by slice assignment: a slice assignment brings
+numba's shape-mismatch error message, whose string formatting costs more compile time than the
+kernel itself (a first run on a fresh machine compiles them).
 """
 
 from __future__ import annotations
@@ -52,16 +56,26 @@ def teleop_substeps(steps, arms, n, step0, dt, law_args, noise_block, q, qd, lea
         call_step(s1, fm, fd)
         call_step(s1, lm, ld)
         if noise_block.shape[0] > 0:
-            noise[:, :] = noise_block[j]
+            _copy_noise(noise, noise_block, j)
         sat = max(sat, teleop_step(*law_args))
         t = (step0 + j) * dt
         t -= t_origin
         i = min(max(int((t - t0) / op_dt + 0.5), 0), rows - 1)
         impedance(i, q, qd, grip, *imp)
-        leader_push[:] = imp[0]
+        tau = imp[0]
+        for a in range(leader_push.shape[0]):
+            leader_push[a] = tau[a]
         call_step(s2, lm, ld)
         call_step(s2, fm, fd)
     return sat
+
+
+@njit(cache=True, inline="always")
+def _copy_noise(noise, noise_block, j):
+    """noise[:, :] = noise_block[j], element by element (see the module docstring)."""
+    for s in range(noise.shape[0]):
+        for a in range(noise.shape[1]):
+            noise[s, a] = noise_block[j, s, a]
 
 
 @njit(cache=True)
@@ -84,9 +98,10 @@ def policy_substeps(steps, follower, n, step0, dt, law_args, noise_block, idx, i
             for a in range(now.shape[0]):
                 now[a] = (target[a] - start[a]) * r + start[a]
         else:
-            now[:] = target
+            for a in range(now.shape[0]):
+                now[a] = target[a]
         if noise_block.shape[0] > 0:
-            noise[:, :] = noise_block[j]
+            _copy_noise(noise, noise_block, j)
         sat = max(sat, policy_step(*law_args, now[:half], now[half:], idx))
         call_step(s2, fm, fd)
     return sat

@@ -82,123 +82,158 @@ def _phi(z, em1):
 def _scan_fwd(x, delta, a, inv_a, bm, cm, h0, reset, d_skip, gate, gated, y, hs):
     """Layout with d_inner last: x, delta [B,T,D]; a = A and inv_a = 1/A [N,D]; bm, cm [B,T,N];
     h0 [B,N,D]. With em1 = expm1(delta A), Bbar x = delta phi(z) B x = em1 / A * B * x. Fills hs
-    [B,T,N,D] and y = (C . h + d_skip * x) * (gate [B,T,D] when `gated`)."""
-    nb, nt, nd = x.shape
+    [B,T,N,D] and y = (C . h + d_skip * x) * (gate [B,T,D] when `gated`). The batch rows in
+    parallel (`_scan_fwd_1`: one after another, for one thread)."""
+    for b in numba.prange(x.shape[0]):
+        _fwd_row(b, x, delta, a, inv_a, bm, cm, h0, reset, d_skip, gate, gated, y, hs)
+
+
+@numba.njit(cache=True, fastmath=_FASTMATH)
+def _scan_fwd_1(x, delta, a, inv_a, bm, cm, h0, reset, d_skip, gate, gated, y, hs):
+    """`_scan_fwd` on one thread (the same numbers, half its compile time)."""
+    for b in range(x.shape[0]):
+        _fwd_row(b, x, delta, a, inv_a, bm, cm, h0, reset, d_skip, gate, gated, y, hs)
+
+
+@numba.njit(inline="always", cache=True, fastmath=_FASTMATH)
+def _fwd_row(b, x, delta, a, inv_a, bm, cm, h0, reset, d_skip, gate, gated, y, hs):
+    """Batch row b of `_scan_fwd`."""
+    _, nt, nd = x.shape
     ns = inv_a.shape[0]
     zero, one = x.dtype.type(0.0), x.dtype.type(1.0)
-    for b in numba.prange(nb):
-        h = np.empty((ns, nd), x.dtype)
-        yacc = np.empty(nd, x.dtype)
+    h = np.empty((ns, nd), x.dtype)
+    yacc = np.empty(nd, x.dtype)
+    for n in range(ns):
+        for d in range(nd):
+            h[n, d] = h0[b, n, d]
+    for t in range(nt):
+        keep = zero if reset[b, t] else one
+        for d in range(nd):
+            yacc[d] = d_skip[d] * x[b, t, d]
         for n in range(ns):
+            bn = bm[b, t, n]
+            cn = cm[b, t, n]
             for d in range(nd):
-                h[n, d] = h0[b, n, d]
-        for t in range(nt):
-            keep = zero if reset[b, t] else one
+                e = _expm1(delta[b, t, d] * a[n, d])
+                hn = (e + one) * h[n, d] * keep + e * inv_a[n, d] * bn * x[b, t, d]
+                h[n, d] = hn
+                hs[b, t, n, d] = hn
+                yacc[d] += cn * hn
+        if gated:
             for d in range(nd):
-                yacc[d] = d_skip[d] * x[b, t, d]
-            for n in range(ns):
-                bn = bm[b, t, n]
-                cn = cm[b, t, n]
-                for d in range(nd):
-                    e = _expm1(delta[b, t, d] * a[n, d])
-                    hn = (e + one) * h[n, d] * keep + e * inv_a[n, d] * bn * x[b, t, d]
-                    h[n, d] = hn
-                    hs[b, t, n, d] = hn
-                    yacc[d] += cn * hn
-            if gated:
-                for d in range(nd):
-                    y[b, t, d] = yacc[d] * gate[b, t, d]
-            else:
-                for d in range(nd):
-                    y[b, t, d] = yacc[d]
+                y[b, t, d] = yacc[d] * gate[b, t, d]
+        else:
+            for d in range(nd):
+                y[b, t, d] = yacc[d]
 
 
 @numba.njit(parallel=True, cache=True, fastmath=_FASTMATH)
 def _scan_bwd(x, delta, a, inv_a, bm, cm, h0, reset, hs, dy, dhs, has_dhs, d_skip, gate, gated,
               dx, ddelta, da_b, db, dc, dh0, dd_b, dgate):
     """Reverse pass in the layout of `_scan_fwd`; with k = Bbar/B = em1/A:
-    dk/ddelta = exp(z), dk/dA = delta^2 phi'(z), dAbar/ddelta = A exp(z), dAbar/dA = delta exp(z)."""
-    nb, nt, nd = x.shape
+    dk/ddelta = exp(z), dk/dA = delta^2 phi'(z), dAbar/ddelta = A exp(z), dAbar/dA = delta exp(z).
+    The batch rows in parallel (`_scan_bwd_1`: one after another, for one thread)."""
+    for b in numba.prange(x.shape[0]):
+        _bwd_row(b, x, delta, a, inv_a, bm, cm, h0, reset, hs, dy, dhs, has_dhs, d_skip, gate, gated,
+                 dx, ddelta, da_b, db, dc, dh0, dd_b, dgate)
+
+
+@numba.njit(cache=True, fastmath=_FASTMATH)
+def _scan_bwd_1(x, delta, a, inv_a, bm, cm, h0, reset, hs, dy, dhs, has_dhs, d_skip, gate, gated,
+                dx, ddelta, da_b, db, dc, dh0, dd_b, dgate):
+    """`_scan_bwd` on one thread (the same numbers, half its compile time)."""
+    for b in range(x.shape[0]):
+        _bwd_row(b, x, delta, a, inv_a, bm, cm, h0, reset, hs, dy, dhs, has_dhs, d_skip, gate, gated,
+                 dx, ddelta, da_b, db, dc, dh0, dd_b, dgate)
+
+
+@numba.njit(inline="always", cache=True, fastmath=_FASTMATH)
+def _bwd_row(b, x, delta, a, inv_a, bm, cm, h0, reset, hs, dy, dhs, has_dhs, d_skip, gate, gated,
+             dx, ddelta, da_b, db, dc, dh0, dd_b, dgate):
+    """Batch row b of `_scan_bwd`."""
+    _, nt, nd = x.shape
     ns = a.shape[0]
     f = x.dtype.type
     zero, one, small = f(0.0), f(1.0), f(_SMALL_D)
     c2, c3, c8, c30, c144, c840 = f(0.5), f(1.0 / 3.0), f(1.0 / 8.0), f(1.0 / 30.0), f(1.0 / 144.0), f(1.0 / 840.0)
-    for b in numba.prange(nb):
-        g = np.zeros((ns, nd), x.dtype)  # dL/dh_t flowing back from step t + 1
-        da_acc = np.zeros((ns, nd), x.dtype)
-        dd_acc = np.zeros(nd, x.dtype)
-        gx = np.empty(nd, x.dtype)
-        gdt = np.empty(nd, x.dtype)
-        gy = np.empty(nd, x.dtype)  # dL/d(C . h + d_skip x)
-        ysc = np.empty(nd, x.dtype)  # C . h (for the gate's gradient)
-        for t in range(nt - 1, -1, -1):
-            keep = zero if reset[b, t] else one
-            prev = hs[b, t - 1] if t > 0 else h0[b]
-            gx[:] = 0.0
-            gdt[:] = 0.0
-            ysc[:] = 0.0
-            if gated:
-                for d in range(nd):
-                    gy[d] = dy[b, t, d] * gate[b, t, d]
-            else:
-                for d in range(nd):
-                    gy[d] = dy[b, t, d]
-            for n in range(ns):
-                bn = bm[b, t, n]
-                cn = cm[b, t, n]
-                db_acc = zero
-                dc_acc = zero
-                for d in range(nd):
-                    dt = delta[b, t, d]
-                    xv = x[b, t, d]
-                    dyv = gy[d]
-                    an = a[n, d]
-                    hn = hs[b, t, n, d]
-                    hp = prev[n, d] * keep
-                    gn = g[n, d] + cn * dyv
-                    if has_dhs:
-                        gn += dhs[b, t, n, d]
-                    dc_acc += hn * dyv
-                    if gated:
-                        ysc[d] += cn * hn
-                    e = _expm1(dt * an)
-                    ea = e + one
-                    k = e * inv_a[n, d]
-                    bx = bn * xv
-                    gx[d] += gn * k * bn
-                    db_acc += gn * k * xv
-                    gdt[d] += gn * ea * (hp * an + bx)
-                    zz = dt * an
-                    near0 = abs(zz) < small  # both branches computed, then selected: the loop vectorises
-                    zs = one if near0 else zz
-                    series = c2 + zz * (c3 + zz * (c8 + zz * (c30 + zz * (c144 + zz * c840))))
-                    dphi = series if near0 else (zs * ea - e) / (zs * zs)
-                    da_acc[n, d] += gn * dt * (hp * ea + dt * dphi * bx)
-                    g[n, d] = gn * ea * keep
-                db[b, t, n] = db_acc
-                dc[b, t, n] = dc_acc
+    g = np.zeros((ns, nd), x.dtype)  # dL/dh_t flowing back from step t + 1
+    da_acc = np.zeros((ns, nd), x.dtype)
+    dd_acc = np.zeros(nd, x.dtype)
+    gx = np.empty(nd, x.dtype)
+    gdt = np.empty(nd, x.dtype)
+    gy = np.empty(nd, x.dtype)  # dL/d(C . h + d_skip x)
+    ysc = np.empty(nd, x.dtype)  # C . h (for the gate's gradient)
+    for t in range(nt - 1, -1, -1):
+        keep = zero if reset[b, t] else one
+        prev = hs[b, t - 1] if t > 0 else h0[b]
+        gx[:] = 0.0
+        gdt[:] = 0.0
+        ysc[:] = 0.0
+        if gated:
             for d in range(nd):
-                xv = x[b, t, d]
-                dx[b, t, d] = gx[d] + gy[d] * d_skip[d]
-                dd_acc[d] += gy[d] * xv
-                ddelta[b, t, d] = gdt[d]
-            if gated:
-                for d in range(nd):
-                    dgate[b, t, d] = dy[b, t, d] * (ysc[d] + d_skip[d] * x[b, t, d])
+                gy[d] = dy[b, t, d] * gate[b, t, d]
+        else:
+            for d in range(nd):
+                gy[d] = dy[b, t, d]
         for n in range(ns):
+            bn = bm[b, t, n]
+            cn = cm[b, t, n]
+            db_acc = zero
+            dc_acc = zero
             for d in range(nd):
-                dh0[b, n, d] = g[n, d]
-                da_b[b, n, d] = da_acc[n, d]
+                dt = delta[b, t, d]
+                xv = x[b, t, d]
+                dyv = gy[d]
+                an = a[n, d]
+                hn = hs[b, t, n, d]
+                hp = prev[n, d] * keep
+                gn = g[n, d] + cn * dyv
+                if has_dhs:
+                    gn += dhs[b, t, n, d]
+                dc_acc += hn * dyv
+                if gated:
+                    ysc[d] += cn * hn
+                e = _expm1(dt * an)
+                ea = e + one
+                k = e * inv_a[n, d]
+                bx = bn * xv
+                gx[d] += gn * k * bn
+                db_acc += gn * k * xv
+                gdt[d] += gn * ea * (hp * an + bx)
+                zz = dt * an
+                near0 = abs(zz) < small  # both branches computed, then selected: the loop vectorises
+                zs = one if near0 else zz
+                series = c2 + zz * (c3 + zz * (c8 + zz * (c30 + zz * (c144 + zz * c840))))
+                dphi = series if near0 else (zs * ea - e) / (zs * zs)
+                da_acc[n, d] += gn * dt * (hp * ea + dt * dphi * bx)
+                g[n, d] = gn * ea * keep
+            db[b, t, n] = db_acc
+            dc[b, t, n] = dc_acc
         for d in range(nd):
-            dd_b[b, d] = dd_acc[d]
+            xv = x[b, t, d]
+            dx[b, t, d] = gx[d] + gy[d] * d_skip[d]
+            dd_acc[d] += gy[d] * xv
+            ddelta[b, t, d] = gdt[d]
+        if gated:
+            for d in range(nd):
+                dgate[b, t, d] = dy[b, t, d] * (ysc[d] + d_skip[d] * x[b, t, d])
+    for n in range(ns):
+        for d in range(nd):
+            dh0[b, n, d] = g[n, d]
+            da_b[b, n, d] = da_acc[n, d]
+    for d in range(nd):
+        dd_b[b, d] = dd_acc[d]
 
 
 def _np(t: torch.Tensor) -> np.ndarray:
     return t.detach().contiguous().numpy()
 
 
-def _use_torch_threads() -> None:
-    numba.set_num_threads(max(1, min(torch.get_num_threads(), numba.config.NUMBA_NUM_THREADS)))
+def _use_torch_threads() -> bool:
+    """numba's threads as torch's; True when that is more than one (the parallel kernels)."""
+    n = max(1, min(torch.get_num_threads(), numba.config.NUMBA_NUM_THREADS))
+    numba.set_num_threads(n)
+    return n > 1
 
 
 class _SelectiveScan(torch.autograd.Function):
@@ -209,7 +244,7 @@ class _SelectiveScan(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, x, dt, a, bm, cm, h0, reset, d_skip, z, softplus):
-        _use_torch_threads()
+        scan = _scan_fwd if _use_torch_threads() else _scan_fwd_1
         nb, nt, nd = x.shape
         y = x.new_empty(nb, nt, nd)
         hs = x.new_empty(nb, nt, a.shape[0], nd)
@@ -217,7 +252,7 @@ class _SelectiveScan(torch.autograd.Function):
         delta = torch.nn.functional.softplus(dt.detach()) if softplus else dt.detach().contiguous()
         inv_a = 1.0 / a_c
         gate = torch.nn.functional.silu(z.detach()) if z is not None else x.new_zeros(1, 1, 1)
-        _scan_fwd(_np(x), delta.numpy(), a_c.numpy(), _np(inv_a), _np(bm), _np(cm), _np(h0), _np(reset), _np(d_skip),
+        scan(_np(x), delta.numpy(), a_c.numpy(), _np(inv_a), _np(bm), _np(cm), _np(h0), _np(reset), _np(d_skip),
                   _np(gate), z is not None, y.numpy(), hs.numpy())
         ctx.save_for_backward(x, dt, delta, a_c, inv_a, bm, cm, h0, reset, hs, d_skip, z, gate)
         ctx.softplus = softplus
@@ -226,7 +261,7 @@ class _SelectiveScan(torch.autograd.Function):
 
     @staticmethod
     def backward(ctx, dy, dhs):
-        _use_torch_threads()
+        scan = _scan_bwd if _use_torch_threads() else _scan_bwd_1
         x, dt, delta, a, inv_a, bm, cm, h0, reset, hs, d_skip, z, gate = ctx.saved_tensors
         if dy is None:
             dy = torch.zeros_like(x)
@@ -239,7 +274,7 @@ class _SelectiveScan(torch.autograd.Function):
         da_b = x.new_empty(x.shape[0], *a.shape)
         dd_b = x.new_empty(x.shape[0], x.shape[2])
         dgate = torch.empty_like(x) if gated else x.new_empty(1, 1, 1)
-        _scan_bwd(_np(x), _np(delta), _np(a), _np(inv_a), _np(bm), _np(cm), _np(h0), _np(reset), _np(hs), _np(dy),
+        scan(_np(x), _np(delta), _np(a), _np(inv_a), _np(bm), _np(cm), _np(h0), _np(reset), _np(hs), _np(dy),
                   dhs_np, has_dhs, _np(d_skip), _np(gate), gated, dx.numpy(), ddelta.numpy(), da_b.numpy(), db.numpy(),
                   dc.numpy(), dh0.numpy(), dd_b.numpy(), dgate.numpy())
         if ctx.softplus:
