@@ -167,8 +167,8 @@ def plot_reference_vs_follower(path: Path, traces: dict[str, dict], dt: float) -
             ax.grid(alpha=0.3)
         axes[0, col].set_title(title)
         axes[-1, col].set_xlabel("time (s)")
-    axes[0, 0].legend(loc="best", fontsize=8)
-    fig.tight_layout()
+    axes[0, 0].legend(loc="upper right", fontsize=8)
+    fig.subplots_adjust(left=0.1, right=0.98, top=0.96, bottom=0.04, hspace=0.12, wspace=0.25)
     path = Path(path)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=90)
@@ -208,9 +208,9 @@ def plot_envelope(path: Path, envelope, traces: dict[str, np.ndarray], n_channel
                 ax.axvline(exit_[0], color=colour, ls=":", lw=1.0)
         ax.set_ylabel(envelope.names[c], fontsize=8)
         ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=7, loc="best")
+    axes[0, 0].legend(fontsize=7, loc="upper right")
     axes[-1, 0].set_xlabel("time (s); dotted: first step outside the envelope")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.1, right=0.98, top=0.97, bottom=0.08, hspace=0.1)
     path = Path(path)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=90)
