@@ -18,10 +18,14 @@ gains, as every closed-loop evaluation does; the others skip the probes
 (`evaluate.stability_every=null`): for a study that reads the gains of some runs only.
 
 Blocks are a mapping, so an experiment can take another's with its defaults list and add its
-own. `study_jobs(study)` lists the jobs in a fixed order as (name, overrides); the name (the
-block's and the swept values) is the job's run folder under the sweep folder. Any Hydra launcher
-(joblib, Slurm) runs a study, and a killed study run again redoes no finished job (each run
-folder caches its stages).
+own. `study_jobs(study)` lists the jobs as (name, overrides); the name (the block's and the swept
+values) is the job's run folder under the sweep folder. Any Hydra launcher (joblib, Slurm) runs a
+study, and a killed study run again redoes no finished job (each run folder caches its stages).
+
+The jobs are listed longest first (`expected_cost`, a fixed function of a job's overrides; ties in
+the blocks' order), so that parallel workers, which take the jobs in order, finish together
+instead of one long run keeping one busy while the others idle (longest processing time first).
+The order changes no result.
 """
 
 from __future__ import annotations
@@ -83,7 +87,28 @@ def block_jobs(blocks: Mapping, only: Sequence[str] | None = None, study: str | 
     if len(set(names)) != len(names):
         dup = sorted({n for n in names if names.count(n) > 1})
         raise ConfigError(f"study {study!r}: job names {dup[:3]} repeat; give the blocks distinct names")
-    return jobs
+    return sorted(jobs, key=lambda j: -expected_cost(j.overrides))  # stable: ties keep the blocks' order
+
+
+# Relative training cost of a run by the encoder its overrides name, the first that matches (the
+# Table I workload's training times: a w20 Transformer computes one window per output).
+TRAIN_COST = (("transformer_w20", 4.0), ("replay", 0.05), ("transformer", 1.2), ("lstm", 1.0), ("mamba", 1.0))
+ONLINE_COST = 0.6  # the closed-loop stage, relative to a Mamba's training
+
+
+def expected_cost(overrides: Sequence[str]) -> float:
+    """A job's expected cost, relative to one Mamba training, from its overrides alone (for the
+    order of the jobs): the encoder's training cost (x `objective.rollout` passes, x
+    `objective.chunk` ** 0.25 for the wider head and targets) plus the closed-loop stage unless
+    `stages` leaves it out."""
+    text = " ".join(overrides)
+    if "transformer" in text and "window=w20" in text:
+        text += " transformer_w20"
+    train = next((c for name, c in TRAIN_COST if name in text), 1.0)
+    values = dict(o.lstrip("+").split("=", 1) for o in overrides if "=" in o)
+    train *= float(values.get("objective.rollout", 1)) * float(values.get("objective.chunk", 1)) ** 0.25
+    online = "stages" not in values or "evaluate_online" in values["stages"]
+    return train + (ONLINE_COST if online else 0.0)
 
 
 def count_jobs(blocks, only=None) -> int:
