@@ -306,7 +306,7 @@ def test_load_rejects_truncated_corrupt_and_missing_files(finished):
     with pytest.raises(DatasetError, match=f"file {path} is corrupt"):
         load_demos(finished)
     path.unlink()
-    with pytest.raises(DatasetError, match=f"missing file {path}"):
+    with pytest.raises(DatasetError, match=r"files do not match the schema \(missing \['follower/pos'\], unexpected \[\]\)"):
         load_demos(finished)
 
 
@@ -314,6 +314,91 @@ def _edit_meta(folder: Path, edit) -> None:
     meta = json.loads((folder / "meta.json").read_text())
     edit(meta)
     (folder / "meta.json").write_text(json.dumps(meta))
+
+
+def _rewrite_checksums(folder: Path) -> None:
+    """Recompute meta.json's file records as someone who edits the set would."""
+    data = folder / "data"
+    _edit_meta(folder, lambda m: m.update(files={
+        str(p.relative_to(data)): {"bytes": p.stat().st_size, "sha256": hashlib.sha256(p.read_bytes()).hexdigest()}
+        for p in sorted(data.rglob("*")) if p.is_file()}))
+
+
+class RunsCode:
+    """A value whose unpickling runs a shell command (what a hostile set would carry)."""
+
+    def __init__(self, marker: Path):
+        self.marker = marker
+
+    def __reduce__(self):
+        return os.system, (f"touch {self.marker}",)
+
+
+def _add_pickled_leaf(folder: Path, marker: Path, n: int) -> None:
+    """A NonTensorData leaf `evil` in the memmapped TensorDict at `folder`, as tensordict writes it."""
+    from tensordict import NonTensorData
+
+    tmp = folder.parent / f".{folder.name}.evil"
+    TensorDict({"evil": NonTensorData(RunsCode(marker), batch_size=[n])}, [n]).memmap(prefix=tmp)
+    os.replace(tmp / "evil", folder / "evil")
+    layout = json.loads((folder / "meta.json").read_text())
+    layout["evil"] = {"type": "NonTensorData"}
+    (folder / "meta.json").write_text(json.dumps(layout))
+
+
+def test_a_set_carrying_a_pickle_is_refused_and_nothing_of_it_runs(finished, tmp_path):
+    """A NonTensorData leaf whose unpickling runs a command, in the flat set (checksums rewritten)
+    and in a finished episode (rebuilt by finalize): refused naming the file, the command never runs."""
+    marker = tmp_path / "ran"
+    _add_pickled_leaf(finished / "data", marker, json.loads((finished / "meta.json").read_text())["n_steps"])
+    _rewrite_checksums(finished)
+    with pytest.raises(DatasetError, match=r"data: files do not match the schema \(missing \[\], unexpected "
+                                           r"\['evil', 'evil/meta.json', 'evil/other.pickle'\]\)"):
+        load_demos(finished)
+    assert not marker.exists()
+    (finished / "meta.json").unlink()
+    _add_pickled_leaf(finished / "episodes" / "000003", marker, length_of(3))
+    with pytest.raises(DatasetError, match=r"000003: files do not match the schema .*'evil/other.pickle'"):
+        finalize(finished)
+    assert not marker.exists() and not (finished / "meta.json").exists()
+
+
+def test_observation_and_action_are_checked_on_load(finished):
+    """1e6 N*m in one action value, or an observation angle off the robot, checksums rewritten."""
+    action = finished / "data" / "action.memmap"
+    original = action.read_bytes()
+    _poke(action, 16 * (length_of(0) + 2) + 8 + 3, 1e6)  # episode 1, step 2, torque of axis 4
+    _rewrite_checksums(finished)
+    with pytest.raises(DatasetError, match=r"action \(torque part\) of axis 4 is 1e\+06 N\*m at step 2 of episode 1"):
+        load_demos(finished)
+    action.write_bytes(original)
+    _poke(finished / "data" / "observation.memmap", 16 * 5 + 1, 9.0)  # episode 0, step 5, angle of axis 2
+    _rewrite_checksums(finished)
+    with pytest.raises(DatasetError, match=r"observation \(pos part\) of axis 2 is 9 rad at step 5 of episode 0"):
+        load_demos(finished)
+
+
+def test_a_file_of_the_wrong_length_is_refused_and_never_changed(finished):
+    path = finished / "data" / "observation.memmap"
+    path.write_bytes(path.read_bytes()[:-64])  # one step short
+    _rewrite_checksums(finished)
+    before = path.read_bytes()
+    with pytest.raises(DatasetError, match=f"file {path} has {len(before)} bytes, the schema needs {len(before) + 64}"):
+        load_demos(finished)
+    assert path.read_bytes() == before  # not extended
+
+
+def test_the_loaded_set_is_read_only(finished):
+    demos = load_demos(finished)
+    with pytest.raises(RuntimeError, match="locked"):
+        demos.td.set(OBSERVATION, torch.zeros_like(demos.td.get(OBSERVATION)))
+    with pytest.raises(RuntimeError, match="locked"):
+        demos.td.set("reward", torch.zeros(demos.td.shape[0]))
+    files = {p: p.read_bytes() for p in (finished / "data").rglob("*.memmap")}
+    demos.td.get((FOLLOWER, POS)).fill_(0.0)  # an in-place write changes this process's copy only
+    demos.episodes()[1].get(ACTION)[0] += 1.0
+    assert all(p.read_bytes() == b for p, b in files.items())
+    assert (load_demos(finished).td.get((FOLLOWER, POS)) != 0).any()
 
 
 def test_load_rejects_mismatched_metadata(finished, cfg):
@@ -333,7 +418,7 @@ def test_load_rejects_mismatched_metadata(finished, cfg):
     _edit_meta(finished, lambda m: m["episodes"][2].update(length=m["episodes"][2]["length"] - 1))
     load_demos(finished)
     _edit_meta(finished, lambda m: m.update(objects=["box"]))
-    with pytest.raises(DatasetError, match=r"missing \['objects/box'\], unexpected \['objects/cup'\]"):
+    with pytest.raises(DatasetError, match=r"missing \['objects/box'\], unexpected \['objects/cup.memmap'\]"):
         load_demos(finished)
     _edit_meta(finished, lambda m: m.update(schema_version=99))
     with pytest.raises(DatasetError, match="schema version 99"):
@@ -403,7 +488,7 @@ def test_robomimic_export_layout_read_by_h5py(finished, tmp_path):
 def test_action_must_be_the_leader_signals(cfg, tmp_path):
     with EpisodeWriter(tmp_path / "set", meta_of(cfg)) as writer:
         bad = make_episode(0, 20, seed=0)
-        bad.set(ACTION, bad.get(ACTION) + 1.0)
+        bad.set(ACTION, bad.get(ACTION) + 0.01)  # inside the envelope, not the leader signals
         with pytest.raises(DatasetError, match="'action' is not the leader signals \\['pos', 'torque'\\] concatenated"):
             writer.write(0, bad, info_of(0))
         writer.write(0, make_episode(0, 20, seed=0), info_of(0))

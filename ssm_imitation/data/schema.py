@@ -17,7 +17,9 @@ One step holds (keys from `ssm_imitation.keys`, all float32 unless said):
 Any other key is rejected: the schema is the contract, a new key is added here. Values must be
 finite and physically possible (`check_values`, at write and at load): every angle within its
 joint range widened by ANGLE_MARGIN_RAD, every torque within the servo's limit widened by
-TORQUE_MARGIN, both from the robot model (`ssm_imitation.robot.limits`).
+TORQUE_MARGIN, both from the robot model (`ssm_imitation.robot.limits`); OBSERVATION and ACTION
+are checked channel by channel against the envelope of the signal each channel carries, and must
+be the concatenations they are defined as (`check_derived`).
 
 Versions: 2 added ACTION and SIM_STATE. A set of another version is refused on load (a clear
 error); its folder name differs (`demo_folder` hashes the version), so the app collects anew.
@@ -25,6 +27,7 @@ error); its folder name differs (`demo_folder` hashes the version), so the app c
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping, Sequence
 
 import torch
@@ -59,6 +62,7 @@ TIME_TOL_S = 1e-4  # allowed |time - k * control_period| (s)
 # >= 0.19 rad inside every joint range and below 0.85 of every servo limit.
 ANGLE_MARGIN_RAD = 0.1  # rad beyond either end of a joint's range
 TORQUE_MARGIN = 0.5  # share of the servo limit beyond it: |torque| <= 1.5 x limit
+OBJECT_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")  # an object's name, also its file's name in a set
 
 
 class DatasetError(ValueError):
@@ -77,6 +81,9 @@ def step_schema(obs_signals: Sequence[str], object_names: Sequence[str], state_d
     unknown = [s for s in obs_signals if s not in SIGNALS]
     if not obs_signals or unknown:
         raise DatasetError(f"obs_signals {obs_signals} must be a non-empty list of {SIGNALS}")
+    bad = [n for n in object_names if not (isinstance(n, str) and OBJECT_NAME.fullmatch(n))]
+    if bad:  # a name is a file name in the set (objects/<name>.memmap): no path in it
+        raise DatasetError(f"object names {bad} must be letters, digits, '_', '-' or '.' (not first)")
     schema = {
         EPISODE: ((), torch.int64),
         TIME: ((1,), torch.float32),
@@ -149,7 +156,7 @@ def check_episode(td: TensorDictBase, index: int, obs_signals: Sequence[str], co
 
     Checks the layout, the episode index, the init/done/truncated flags, the time base
     (k * control_period s), the values (`check_values`) and that OBSERVATION is made of the
-    follower signals and ACTION of the leader's. `objects`, `sim_state_dim`: the object names and
+    follower signals and ACTION of the leader's (`check_derived`). `objects`, `sim_state_dim`: the object names and
     SIM_STATE width it must have (None: whatever it holds).
     """
     where = f"episode {index}"
@@ -175,33 +182,58 @@ def check_episode(td: TensorDictBase, index: int, obs_signals: Sequence[str], co
         raise DatasetError(
             f"{where}: {TIME!r} is not k * control_period ({control_period} s); off by up to {err:.3g} s"
         )
-    check_values(td, where)
+    check_values(td, where, obs_signals)
+    check_derived(td, obs_signals, where)
+
+
+def check_derived(td: TensorDictBase, obs_signals: Sequence[str], where: str) -> None:
+    """Raise DatasetError unless OBSERVATION is the follower signals `obs_signals` concatenated and
+    ACTION the leader's ACTION_SIGNALS (what a model trains on is what the robot recorded)."""
     if not torch.equal(td.get(OBSERVATION), observation_from(td, obs_signals)):
         raise DatasetError(f"{where}: {OBSERVATION!r} is not the follower signals {list(obs_signals)} concatenated")
     if not torch.equal(td.get(ACTION), action_from(td)):
         raise DatasetError(f"{where}: {ACTION!r} is not the leader signals {list(ACTION_SIGNALS)} concatenated")
 
 
-def check_values(td: TensorDictBase, where: str) -> None:
-    """Raise DatasetError unless every float is finite and every angle and torque (both arms) is
-    within the robot's limits with the margins above, naming the first value outside them."""
+def signal_envelope(signal: str) -> tuple[torch.Tensor, torch.Tensor, str, str] | None:
+    """(low, high [8] float32, unit, what) of a physically possible recorded `signal`: angles (rad)
+    within each joint range widened by ANGLE_MARGIN_RAD, torques (N*m) within (1 + TORQUE_MARGIN) x
+    each servo limit; None for velocities (finite is all that is checked)."""
+    from ssm_imitation.robot.limits import axis_limits  # the robot model (robosuite): only when data is checked
+
+    lim = axis_limits()
+    if signal == POS:
+        return (torch.as_tensor(lim.angle_low - ANGLE_MARGIN_RAD, dtype=torch.float32),
+                torch.as_tensor(lim.angle_high + ANGLE_MARGIN_RAD, dtype=torch.float32), "rad",
+                f"its joint range widened by {ANGLE_MARGIN_RAD} rad")
+    if signal == TORQUE:
+        tau = torch.as_tensor((1.0 + TORQUE_MARGIN) * lim.torque, dtype=torch.float32)
+        return -tau, tau, "N*m", f"{1 + TORQUE_MARGIN:g} x its servo limit"
+    return None
+
+
+def check_values(td: TensorDictBase, where: str, obs_signals: Sequence[str]) -> None:
+    """Raise DatasetError unless every float is finite and every stored angle and torque is within
+    `signal_envelope`, naming the first value outside: both arms' signals, and OBSERVATION (the
+    follower's `obs_signals`) and ACTION (the leader's ACTION_SIGNALS) channel by channel."""
     for key in td.keys(include_nested=True, leaves_only=True):
         t = td.get(key)
         if t.is_floating_point() and not bool(torch.isfinite(t).all()):
             raise DatasetError(f"{where}: {key_name(key)} has non-finite values")
-    from ssm_imitation.robot.limits import axis_limits  # the robot model (robosuite): only when data is checked
-
-    lim = axis_limits()
-    tau = torch.as_tensor((1.0 + TORQUE_MARGIN) * lim.torque, dtype=torch.float32)
     for side in (FOLLOWER, LEADER):
-        _within(td, (side, POS), torch.as_tensor(lim.angle_low - ANGLE_MARGIN_RAD, dtype=torch.float32),
-                torch.as_tensor(lim.angle_high + ANGLE_MARGIN_RAD, dtype=torch.float32), "rad",
-                f"its joint range widened by {ANGLE_MARGIN_RAD} rad", where)
-        _within(td, (side, TORQUE), -tau, tau, "N*m", f"{1 + TORQUE_MARGIN:g} x its servo limit", where)
+        for sig in (POS, TORQUE):
+            _within(td, td.get((side, sig)), key_name((side, sig)), signal_envelope(sig), where)
+    for key, signals in ((OBSERVATION, obs_signals), (ACTION, ACTION_SIGNALS)):
+        x = td.get(key)
+        for i, sig in enumerate(signals):
+            bounds = signal_envelope(sig)
+            if bounds is not None:
+                _within(td, x[:, N_AXES * i: N_AXES * (i + 1)], f"{key} ({sig} part)", bounds, where)
 
 
-def _within(td: TensorDictBase, key, low: torch.Tensor, high: torch.Tensor, unit: str, what: str, where: str) -> None:
-    x = td.get(key)
+def _within(td: TensorDictBase, x: torch.Tensor, name: str, bounds, where: str) -> None:
+    """Raise DatasetError naming the first value of `x` [N, 8] outside `bounds` (`signal_envelope`)."""
+    low, high, unit, what = bounds
     bad = (x < low) | (x > high)
     if not bool(bad.any()):
         return
@@ -209,7 +241,7 @@ def _within(td: TensorDictBase, key, low: torch.Tensor, high: torch.Tensor, unit
     episode = td.get(EPISODE)
     ep = int(episode[row])
     step = row - int((episode == ep).nonzero()[0, 0])
-    raise DatasetError(f"{where}: {key_name(key)} of axis {axis + 1} is {float(x[row, axis]):.6g} {unit} at step {step} "
+    raise DatasetError(f"{where}: {name} of axis {axis + 1} is {float(x[row, axis]):.6g} {unit} at step {step} "
                        f"of episode {ep}, outside [{float(low[axis]):.4g}, {float(high[axis]):.4g}] {unit} ({what})")
 
 

@@ -10,19 +10,27 @@ A collection killed at any point keeps every finished episode and shows no half 
 folder is written as a hidden temporary and renamed); `EpisodeWriter.done_indices()` says what to
 skip on resume. `load_demos` checks the metadata, the checksums and sizes of every tensor file,
 the tensors' layout against the schema and their values (finite, within the robot's joint ranges
-and servo limits, see `schema.check_values`), and raises `DatasetError` naming what is wrong;
-`EpisodeWriter.write` and `finalize` check each episode the same way.
+and servo limits, `observation` and `action` included, see `schema.check_values`), and raises
+`DatasetError` naming what is wrong; `EpisodeWriter.write` and `finalize` check each episode the
+same way.
+
+A set is data only, whatever its checksums say (anyone who edits a set can rewrite them): it is
+read without tensordict's `load_memmap`, which unpickles non-tensor leaves. The reader
+(`_schema_files`, `_map_tensors`) knows the files from the schema and the metadata: every file in
+a memmapped folder must be one of the schema's tensors (`<key path>.memmap`, raw bytes), tensordict's
+own `meta.json` layout files (never read) or the episode's `info.json`; anything else is refused
+naming it before any byte of the folder is mapped. A tensor file whose size is not the schema's
+(steps x row bytes) is refused before it is mapped, never extended; the files are mapped
+privately, so nothing the loader or a user of `Demos.td` does ever reaches the disk.
 """
 
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import hashlib
 import json
-import os
+import math
 import re
-import logging
 import shutil
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -33,9 +41,11 @@ from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict, TensorDictBase
 
 from ssm_imitation.data.atomic import atomic_path, atomic_write_json, remove_stale_tmp
+from ssm_imitation.data.lock import LockHeld, hold_lock
 from ssm_imitation.data.schema import (
     SCHEMA_VERSION,
     DatasetError,
+    check_derived,
     check_episode,
     check_expected,
     check_layout,
@@ -45,11 +55,9 @@ from ssm_imitation.data.schema import (
     state_dim,
     step_schema,
 )
-from ssm_imitation.keys import EPISODE, IS_INIT
+from ssm_imitation.keys import EPISODE, IS_INIT, OBJECTS, SIM_STATE
 from ssm_imitation.seeding import numpy_rng
 from ssm_imitation.task_files import task_digest
-
-log = logging.getLogger(__name__)
 
 COLLECTION_JSON = "collection.json"
 META_JSON = "meta.json"
@@ -170,37 +178,79 @@ def _read_json(path: Path) -> dict:
         raise DatasetError(f"cannot read {path}: {e}") from e
 
 
-def _load_td(path: Path) -> TensorDictBase:
-    try:
-        return TensorDict.load_memmap(path)
-    except Exception as e:  # tensordict raises several kinds on a damaged folder
-        raise DatasetError(f"cannot load the memmapped TensorDict at {path}: {e}") from e
+TD_LAYOUT = "meta.json"  # tensordict's layout file in each memmapped folder: written by `memmap`, never read here
+
+
+def _tensor_file(folder: Path, key) -> Path:
+    """Where tensordict's `memmap` puts the tensor of `key`: `<folder>/<key path>.memmap`."""
+    parts = key if isinstance(key, tuple) else (key,)
+    return folder.joinpath(*parts[:-1], f"{parts[-1]}.memmap")
+
+
+def _schema_files(folder: Path, schema: Mapping, n: int, keep: tuple[str, ...] = ()) -> dict:
+    """{key: file} of the schema's tensors ({key: (feature shape, dtype)}, `n` steps) in `folder`,
+    after checking the folder holds nothing else and every file has the schema's size.
+
+    Allowed besides the tensor files: tensordict's layout files (`TD_LAYOUT`, never read) in the
+    folder and its key sub-folders (OBJECTS also when it is empty, in a motion task), and the
+    top-level names `keep`. Raises DatasetError naming
+    what is missing or not the schema's (a symlink, a pickle, any other file), and a file whose
+    size is not n x the row's bytes; nothing is read or mapped before."""
+    files = {key: _tensor_file(folder, key) for key in schema}
+    dirs = {folder, folder / OBJECTS} | {d for f in files.values() for d in f.parents if folder in d.parents}
+    allowed = set(files.values()) | {d / TD_LAYOUT for d in dirs} | {folder / name for name in keep}
+    present = sorted(folder.rglob("*"))
+    unexpected = [str(p.relative_to(folder)) for p in present
+                  if p.is_symlink() or not (p in dirs if p.is_dir() else p in allowed and p.is_file())]
+    missing = [key_name(k) for k, f in files.items() if not f.is_file() or f.is_symlink()]
+    if unexpected or missing:
+        raise DatasetError(f"{folder}: files do not match the schema (missing {missing}, unexpected {unexpected}); "
+                           "a demonstration set holds only its schema's tensors, and nothing else in it is read")
+    for key, f in files.items():
+        shape, dtype = schema[key]
+        need = n * math.prod(shape) * dtype.itemsize
+        have = f.stat().st_size
+        if have != need:
+            raise DatasetError(f"file {f} has {have} bytes, the schema needs {need} ({n} steps of {list(shape)} "
+                               f"{dtype}); truncated, or not this set's file")
+    return files
+
+
+def _map_tensors(folder: Path, files: Mapping, schema: Mapping, n: int) -> TensorDictBase:
+    """The tensors of `files` (from `_schema_files`) as a locked TensorDict [n], each file mapped
+    privately (`torch.from_file(shared=False)`: raw bytes, no unpickling; writes never reach the
+    file); an empty OBJECTS group where `folder` has one (a motion task's episode, as written)."""
+    td = TensorDict({}, batch_size=[n])
+    for key, f in files.items():
+        shape, dtype = schema[key]
+        td.set(key, torch.from_file(str(f), shared=False, size=n * math.prod(shape), dtype=dtype).view(n, *shape))
+    if OBJECTS not in td.keys() and (folder / OBJECTS).is_dir():
+        td.set(OBJECTS, TensorDict({}, batch_size=[n]))
+    return td.lock_()
+
+
+def _read_episode(path: Path, obs_signals) -> tuple[TensorDictBase, dict]:
+    """(tensors, info) of the finished episode folder `path`, its schema from its info.json."""
+    info = _read_json(path / INFO_JSON)
+    length, objects, width = info.get("length"), info.get("objects"), info.get("sim_state_dim")
+    if not (type(length) is int and length >= 1 and type(width) is int and width >= 1 and isinstance(objects, list)
+            and all(isinstance(o, str) for o in objects)):
+        raise DatasetError(f"{path / INFO_JSON}: length={length!r}, objects={objects!r}, sim_state_dim={width!r}: "
+                           "need an int >= 1, a list of names and an int >= 1")
+    schema = step_schema(obs_signals, objects, width)
+    return _map_tensors(path, _schema_files(path, schema, length, keep=(INFO_JSON,)), schema, length), info
 
 
 def _locked(path: Path):
-    """An open file holding an exclusive `flock` on `path`; close it to release.
+    """An open file holding an exclusive lock on `path` (`lock.hold_lock`); close it to release.
 
     Waits while another process holds it; raises DatasetError if this process does (a wait
     would never end).
     """
-    f = open(path, "a+")
     try:
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            f.seek(0)
-            holder = f.read().strip()
-            if holder == str(os.getpid()):
-                raise DatasetError(f"{path} is already held by this process: close the other writer first") from None
-            log.warning("%s: waiting for process %s to release %s", path.parent, holder or "?", path.name)
-            fcntl.flock(f, fcntl.LOCK_EX)
-        f.truncate(0)
-        f.write(str(os.getpid()))
-        f.flush()
-    except BaseException:
-        f.close()
-        raise
-    return f
+        return hold_lock(path, wait=True)
+    except LockHeld:
+        raise DatasetError(f"{path} is already held by this process: close the other writer first") from None
 
 
 def _done_indices(episodes_dir: Path) -> list[int]:
@@ -331,12 +381,11 @@ def _finalize(folder: Path) -> None:
     obs_signals, period = meta["collect"]["obs_signals"], meta["task"]["control_period"]
     tds, infos = [], []
     for i in range(n):
-        path = episodes_dir / f"{i:06d}"
-        td = _load_td(path)
+        td, info = _read_episode(episodes_dir / f"{i:06d}", obs_signals)
         check_episode(td, i, obs_signals, period, object_names(tds[0]) if tds else None,
                       state_dim(tds[0]) if tds else None)
         tds.append(td)
-        infos.append(_read_json(path / INFO_JSON))
+        infos.append(info)
     perm = numpy_rng(meta["seed"], "split").permutation(n)
     split = {"train": sorted(int(i) for i in perm[:n_train]), "test": sorted(int(i) for i in perm[n_train:])}
     of = {i: name for name in SPLITS for i in split[name]}
@@ -359,7 +408,11 @@ def _finalize(folder: Path) -> None:
 
 @dataclass(frozen=True)
 class Demos:
-    """A loaded demonstration set: `td` flat [N] (memmapped, read-only), `meta` (meta.json)."""
+    """A loaded demonstration set: `td` flat [N], `meta` (meta.json).
+
+    `td` is read-only: it is locked (setting or updating a key raises), and its tensors map the
+    set's files privately, so even an in-place write into a tensor changes this process's copy
+    only, never the set on disk."""
 
     folder: Path
     meta: dict
@@ -383,14 +436,25 @@ class Demos:
         return torch.cat(self.episodes(name))
 
 
+def _state_width(meta: Mapping) -> int:
+    """SIM_STATE's width recorded in meta.json's schema (an int >= 1, else DatasetError)."""
+    entry = (meta.get("schema") or {}).get(key_name(SIM_STATE))
+    width = entry[0][0] if isinstance(entry, list) and entry and isinstance(entry[0], list) and entry[0] else None
+    if type(width) is not int or width < 1:
+        raise DatasetError(f"metadata schema gives {key_name(SIM_STATE)} as {entry!r}; need [[width >= 1], dtype]")
+    return width
+
+
 def load_demos(folder, expect: Mapping | None = None) -> Demos:
     """Load and check the demonstration set in `folder`.
 
     `expect`: a nested mapping that must match the metadata leaf by leaf, e.g.
     `{"task": {"name": "cup_placing", "control_period": 0.1}, "collect": {"obs_signals": ["pos", "torque"]}}`
     or whole config subtrees, `{"task": cfg.task, "collect": cfg.collect}`.
-    Raises DatasetError on a missing or unfinished set, a schema or expectation mismatch, and a
-    truncated, altered or missing tensor file (naming it).
+    Raises DatasetError on a missing or unfinished set, a schema or expectation mismatch, a
+    truncated, altered or missing tensor file and any file that is not one of the schema's
+    tensors (naming it), and on a value outside the robot's envelope; nothing in the set is
+    unpickled, run or written (see the module docstring).
     """
     folder = Path(folder)
     if not is_finalized(folder):
@@ -410,6 +474,15 @@ def load_demos(folder, expect: Mapping | None = None) -> Demos:
             expect["collect"] = collection_identity(expect["collect"])
         check_expected(meta, expect)
     data = folder / DATA_DIR
+    obs_signals, n_steps = meta["collect"]["obs_signals"], meta["n_steps"]
+    schema = step_schema(obs_signals, meta["objects"], _state_width(meta))
+    if type(n_steps) is not int or n_steps < 1:
+        raise DatasetError(f"{folder / META_JSON}: n_steps={n_steps!r} must be an int >= 1")
+    files = _schema_files(data, schema, n_steps)
+    recorded = {key_name(k): [list(shape), str(dtype)] for k, (shape, dtype) in schema.items()}
+    if meta.get("schema") != recorded:
+        raise DatasetError(f"{folder / META_JSON}: its schema is not this code's for obs_signals {obs_signals}, "
+                           f"objects {meta['objects']} (differs at {_diff_paths(meta.get('schema') or {}, recorded)})")
     for rel, rec in meta["files"].items():
         path = data / rel
         if not path.is_file():
@@ -418,9 +491,13 @@ def load_demos(folder, expect: Mapping | None = None) -> Demos:
             raise DatasetError(f"file {path} has {path.stat().st_size} bytes, expected {rec['bytes']} (truncated?)")
         if _digest(path) != rec["sha256"]:
             raise DatasetError(f"file {path} is corrupt (SHA-256 differs from {META_JSON})")
-    td = _load_td(data)
-    check_layout(td, meta["collect"]["obs_signals"], meta["objects"], str(data))
-    check_values(td, str(data))
+    unlisted = [str(f.relative_to(data)) for f in files.values() if str(f.relative_to(data)) not in meta["files"]]
+    if unlisted:
+        raise DatasetError(f"{folder / META_JSON}: no checksum for {unlisted}")
+    td = _map_tensors(data, files, schema, n_steps)
+    check_layout(td, obs_signals, meta["objects"], str(data))
+    check_values(td, str(data), obs_signals)
+    check_derived(td, obs_signals, str(data))
     eps = meta["episodes"]
     lengths = [e["length"] for e in eps]
     if td.batch_size[0] != meta["n_steps"] or sum(lengths) != meta["n_steps"]:
