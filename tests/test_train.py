@@ -247,3 +247,78 @@ def test_output_bound_and_input_clip_hold_in_execution(demos, tmp_path):
     with torch.no_grad():
         raw = policy(absurd.clone())[ACTION]
     assert not bool(((raw >= policy.act_lo) & (raw <= policy.act_hi)).all())  # unbounded while training
+
+
+def _flip_a_weight_byte(path, state: dict) -> None:
+    """Flip one byte inside the stored bytes of the best weights' first tensor (the zip and pickle
+    around it stay intact: a loader without a digest reads other weights without an error)."""
+    name = sorted(state["best"]["weights"])[0]
+    raw = state["best"]["weights"][name].numpy().tobytes()
+    data = bytearray(path.read_bytes())
+    at = data.find(raw[:64])
+    assert at >= 0
+    data[at + 3] ^= 0x40
+    path.write_bytes(bytes(data))
+
+
+def _snapshot(run):
+    return {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()}
+
+
+def test_a_damaged_or_edited_train_state_is_refused_before_anything_is_used(trained, demos, tmp_path):
+    """A flipped byte, best weights scaled by 100 and re-saved (its digest then right), a state of
+    the old format: one-line CheckpointError on resume, nothing rewritten (also with
+    model.safetensors deleted: no checkpoint is re-derived from the state)."""
+    import shutil
+
+    _, source = trained
+    state = load_train_state(source / TRAIN_STATE_FILE)
+    run = tmp_path / "flipped"
+    shutil.copytree(source, run)
+    _flip_a_weight_byte(run / TRAIN_STATE_FILE, state)
+    before = _snapshot(run)
+    with pytest.raises(CheckpointError, match="train_state.pt is damaged: its state does not match the sha256"):
+        fit(tiny_cfg(run), demos, run)
+    (run / MODEL_FILE).unlink()
+    with pytest.raises(CheckpointError, match="is damaged"):
+        fit(tiny_cfg(run), demos, run)
+    assert _snapshot(run) == {k: v for k, v in before.items() if k != MODEL_FILE}  # nothing re-derived
+
+    run = tmp_path / "scaled"
+    shutil.copytree(source, run)
+    edited = {**state, "best": {**state["best"], "weights": {k: v * 100 for k, v in state["best"]["weights"].items()}}}
+    trainer_mod.save_train_state(run / TRAIN_STATE_FILE, edited)
+    before = _snapshot(run)
+    with pytest.raises(CheckpointError, match=r"train_state.pt: its best weights \(epoch \d\) are not those of "
+                                              r"model.safetensors"):
+        fit(tiny_cfg(run), demos, run)
+    assert _snapshot(run) == before
+
+    run = tmp_path / "old"
+    shutil.copytree(source, run)
+    torch.save(state, run / TRAIN_STATE_FILE)  # as train states were written before the digest
+    with pytest.raises(CheckpointError, match="is not a training state of format 'ssm_imitation.train_state/2'"):
+        fit(tiny_cfg(run), demos, run)
+
+
+def test_a_kill_between_the_checkpoint_and_the_train_state_still_resumes(trained, demos, tmp_path, monkeypatch):
+    """model.safetensors is written before train_state.pt: killed in between, the checkpoint is an
+    epoch ahead of the state; that is no mismatch, and the resumed run ends as an uninterrupted one."""
+    straight, _ = trained
+    real, calls = trainer_mod.save_train_state, []
+
+    def killed_before_the_last(path, state):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(path, state)
+
+    monkeypatch.setattr(trainer_mod, "save_train_state", killed_before_the_last)
+    with pytest.raises(KeyboardInterrupt):
+        fit(tiny_cfg(tmp_path / "b"), demos, tmp_path / "b")
+    monkeypatch.setattr(trainer_mod, "save_train_state", real)
+    assert len(load_train_state(tmp_path / "b" / TRAIN_STATE_FILE)["history"]) == 2
+    resumed = fit(tiny_cfg(tmp_path / "b"), demos, tmp_path / "b")
+    assert resumed.resumed_from_epoch == 2 and resumed.best_epoch == straight.best_epoch
+    for k, v in straight.model.state_dict().items():
+        assert torch.equal(resumed.model.state_dict()[k], v), k

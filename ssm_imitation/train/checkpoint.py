@@ -4,7 +4,11 @@ A run folder holds `model.safetensors`, the best-validation weights with the res
 training info as safetensors metadata, so `load_policy(run_folder_or_file)` rebuilds the encoder
 and needs nothing else. `train_state.pt` beside it is the resumable state of an unfinished (or
 finished) training run (`torch.load(weights_only=True)`: tensors and plain data only); see
-`trainer.py`.
+`trainer.py`. It carries a SHA-256 of its serialised state, checked before anything of it is
+unpickled or used (`load_train_state`), and its best weights must be those of `model.safetensors`
+where both exist (`check_train_state`): a flipped byte, or best weights edited and re-saved, is a
+CheckpointError, and nothing is resumed or rewritten from it. Train states written before the
+digest are refused the same way (evaluate such a run without the train stage, or retrain it).
 
 A checkpoint cannot run foreign code: the loader builds only the project's own encoders, the
 classes named in `ssm_imitation.config_schema.ENCODERS` (`_target_` -> argument schema), with
@@ -20,6 +24,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib
+import io
 import json
 from pathlib import Path
 
@@ -36,6 +41,7 @@ UNCHECKED_FORMATS = ("ssm_imitation.checkpoint/1",)  # ours, but without a check
 CHECKSUM = "sha256"  # metadata field of the checksum
 MODEL_FILE = "model.safetensors"  # best-validation weights: the policy of the run
 TRAIN_STATE_FILE = "train_state.pt"  # resumable training state
+TRAIN_STATE_FORMAT = "ssm_imitation.train_state/2"  # {"format", "sha256", "state": the serialised state, uint8}
 
 
 class CheckpointError(ValueError):
@@ -153,7 +159,8 @@ def borrow_training(run_dir: str | Path, key: str, root: str | Path) -> str | No
     run folder under `root` (a study's sweep folder: its runs that differ only in evaluation, an LPF
     or a speed-up, train the same weights), so that `train` resumes it instead of training again.
     Returns the lending folder's name, or None (`run_dir` has a training of its own, or none matches).
-    A lender's checkpoint metadata says its training of `key` is complete."""
+    A lender's checkpoint metadata says its training of `key` is complete, and its train state
+    passes `load_train_state` and `check_train_state`."""
     import shutil
 
     run_dir, root = Path(run_dir), Path(root)
@@ -164,28 +171,70 @@ def borrow_training(run_dir: str | Path, key: str, root: str | Path) -> str | No
             continue
         try:
             info = read_checkpoint(other)[2]
+            if info.get("train_key") != key or not info.get("complete"):
+                continue
+            check_train_state(other, load_train_state(other / TRAIN_STATE_FILE))  # lend only a sound state
         except CheckpointError:
             continue  # not a lender; its own run reports what is wrong with it
-        if info.get("train_key") == key and info.get("complete"):
-            with atomic_path(run_dir / TRAIN_STATE_FILE) as tmp:  # `train` checks the key it holds
-                shutil.copyfile(other / TRAIN_STATE_FILE, tmp)
-            return other.name
+        with atomic_path(run_dir / TRAIN_STATE_FILE) as tmp:  # `train` checks the key it holds
+            shutil.copyfile(other / TRAIN_STATE_FILE, tmp)
+        return other.name
     return None
 
 
 def save_train_state(path: str | Path, state: dict) -> Path:
-    """Write the resumable training state (weights, optimiser, RNG, history) atomically."""
+    """Write the resumable training state (weights, optimiser, RNG, history) atomically, as
+    `TRAIN_STATE_FORMAT`: the state serialised by `torch.save` and the SHA-256 of those bytes."""
+    buf = io.BytesIO()
+    torch.save(state, buf)
+    payload = buf.getvalue()
+    record = {"format": TRAIN_STATE_FORMAT, CHECKSUM: hashlib.sha256(payload).hexdigest(),
+              "state": torch.frombuffer(bytearray(payload), dtype=torch.uint8)}  # a tensor: its bytes stored as they are
     with atomic_path(path) as tmp:
-        torch.save(state, tmp)
+        torch.save(record, tmp)
     return Path(path)
 
 
 def load_train_state(path: str | Path) -> dict | None:
-    """The resumable training state at `path`, or None when there is none."""
+    """The resumable training state at `path`, or None when there is none; its digest verified
+    before the state itself is unpickled (CheckpointError: damaged, or not a train state of ours)."""
     path = Path(path)
     if not path.is_file():
         return None
     try:
-        return torch.load(path, weights_only=True, map_location="cpu")
+        outer = torch.load(path, weights_only=True, map_location="cpu")
     except Exception as e:  # torch raises several types for a damaged pickle/zip
         raise CheckpointError(f"{path} is damaged ({e}); delete it to train from scratch") from e
+    if not (isinstance(outer, dict) and outer.get("format") == TRAIN_STATE_FORMAT):
+        raise CheckpointError(f"{path} is not a training state of format {TRAIN_STATE_FORMAT!r} (written before train "
+                              "states carried a digest?); it is not used: evaluate the run without the train stage, "
+                              "or train in a new run folder")
+    state = outer.get("state")
+    payload = state.numpy().tobytes() if isinstance(state, torch.Tensor) and state.dtype == torch.uint8 else b""
+    if hashlib.sha256(payload).hexdigest() != outer.get(CHECKSUM):
+        raise CheckpointError(f"{path} is damaged: its state does not match the {CHECKSUM} stored with it; nothing "
+                              "was resumed or rewritten from it (delete it to train from scratch)")
+    try:
+        return torch.load(io.BytesIO(payload), weights_only=True, map_location="cpu")
+    except Exception as e:
+        raise CheckpointError(f"{path} is damaged ({e}); delete it to train from scratch") from e
+
+
+def check_train_state(run_dir: str | Path, state: dict) -> None:
+    """Raise CheckpointError unless the best weights of `state` (from `load_train_state`) are those
+    of the run's `model.safetensors`, where that exists and its best epoch is one the state has
+    trained (a checkpoint ahead of the state, from a kill between the two writes, is rewritten
+    by the resumed training)."""
+    run_dir = Path(run_dir)
+    if not (run_dir / MODEL_FILE).is_file():
+        return
+    weights, _, info = read_checkpoint(run_dir)
+    best, epoch = state.get("best") or {}, info.get("best_epoch")
+    if isinstance(epoch, int) and epoch > len(state.get("history") or []):
+        return
+    theirs = best.get("weights") or {}
+    if best.get("epoch") != epoch or theirs.keys() != weights.keys() or \
+            not all(torch.equal(theirs[k], weights[k]) for k in weights):
+        raise CheckpointError(f"{run_dir / TRAIN_STATE_FILE}: its best weights (epoch {best.get('epoch')}) are not "
+                              f"those of {MODEL_FILE} (epoch {epoch}); nothing was resumed or rewritten: keep "
+                              f"{MODEL_FILE} and delete {TRAIN_STATE_FILE}, or train in a new run folder")

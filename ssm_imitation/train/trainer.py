@@ -41,6 +41,7 @@ from ssm_imitation.train.checkpoint import (
     MODEL_FILE,
     TRAIN_STATE_FILE,
     build_model,
+    check_train_state,
     load_train_state,
     save_checkpoint,
     save_train_state,
@@ -305,6 +306,7 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
         if saved["key"] != key:
             raise ConfigError(f"{run_dir} holds a training run of another config (key {saved['key']}, this one {key});"
                               " use a new run folder")
+        check_train_state(run_dir, saved)
         model.load_state_dict(saved["model"])
         optimizer.load_state_dict(saved["optimizer"])
         torch.set_rng_state(saved["torch_rng"])
