@@ -15,9 +15,11 @@ rejection reason's count.
 
 The wire format, the signing and the session rules are `ssm_imitation.policy.link` (README,
 "The control-PC link"): 116-byte datagrams each way, HMAC-SHA256 with the key of --key-file, a
-session id per episode and strictly increasing sequence numbers, one session at a time, and an
-observation outside the robot's physical envelope rejected without stepping. --insecure (unsigned
-datagrams) binds only a loopback address.
+session id per episode (its start time) and strictly increasing sequence numbers, one session at a
+time, an observation outside the robot's physical envelope rejected without stepping, and every
+reply held to the robot's joint ranges and torque limits. The newest session start of the key is
+kept in KEY_FILE.sessions, so a recorded session is refused after a restart too. --insecure
+(unsigned datagrams) binds only a loopback address.
 
 With --export the server is not started: the encoder's step is written as a `torch.export`
 program (`ssm_imitation.policy.export`), for a control PC that runs the policy itself with torch
@@ -53,6 +55,7 @@ from ssm_imitation.policy.link import (
     observation_envelope,
     pack,
     read_key_file,
+    session_mark_file,
 )
 
 log = logging.getLogger(__name__)
@@ -83,11 +86,12 @@ def run_obs_signals(config: dict) -> list[str]:
 
 def make_server(run: str | Path, key: bytes | None, host: str = "127.0.0.1", port: int = 0,
                 lpf_tau: float | None = None, period_s: float | None = None, *, envelope: bool = True,
-                session_timeout_s: float = SESSION_TIMEOUT_S) -> PolicyServer:
+                session_timeout_s: float = SESSION_TIMEOUT_S, mark_file: str | Path | None = None) -> PolicyServer:
     """A server for the policy of a run folder or checkpoint, low-pass filtered if `lpf_tau` (s).
 
     `key` (32 bytes, `read_key_file`) signs the link; None = insecure, loopback only. `envelope`
-    rejects observations outside the robot's physical envelope (`policy.link.observation_envelope`)."""
+    rejects observations outside the robot's physical envelope (`policy.link.observation_envelope`).
+    `mark_file` keeps the key's newest session start across restarts (`session_mark_file`)."""
     encoder = load_policy(run)
     if int(encoder.obs_dim) != 16 or int(encoder.act_dim) != 16:
         raise LinkError(f"{run}: the link carries 16 observation and 16 action values; this model has "
@@ -99,7 +103,7 @@ def make_server(run: str | Path, key: bytes | None, host: str = "127.0.0.1", por
             raise LinkError(f"--lpf-tau needs --period: {run} records no control period")
     bounds = observation_envelope(run_obs_signals(config)) if envelope else None
     return PolicyServer(make_policy(encoder, lpf_tau, period_s), key, host, port, envelope=bounds,
-                        session_timeout_s=session_timeout_s)
+                        session_timeout_s=session_timeout_s, mark_file=mark_file)
 
 
 def _number(kind, low, text: str, *, strict: bool = True):
@@ -165,7 +169,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--idle-timeout", type=lambda t: _number(float, 0, t), default=None,
                    help="stop after S s without a datagram")
     p.add_argument("--session-timeout", type=lambda t: _number(float, 0, t), default=SESSION_TIMEOUT_S,
-                   help="another sender may take over a session silent this long (s)")
+                   help="another sender may take over a session without a new step this long (s)")
     p.add_argument("--threads", type=lambda t: _number(int, 0, t), default=1,
                    help="torch intra-op threads of the policy (default 1: a batch-1 step gains nothing from more)")
     p.add_argument("--export", metavar="OUT.pt2", default=None,
@@ -204,7 +208,8 @@ def main(argv: list[str] | None = None) -> None:
     torch.set_num_threads(args.threads)
     try:
         server = make_server(args.run, key, args.host, args.port, args.lpf_tau, args.period,
-                             session_timeout_s=args.session_timeout)
+                             session_timeout_s=args.session_timeout,
+                             mark_file=None if key is None else session_mark_file(args.key_file))
     except KeyboardInterrupt:
         print("interrupted before serving", file=sys.stderr)
         raise SystemExit(130) from None

@@ -132,6 +132,24 @@ def test_a_late_reply_holds_the_last_reference_and_n_misses_stop_the_trial():
         assert link.trial_stats()["replies"] >= 5  # late replies are measured when they arrive
 
 
+def test_references_the_server_held_are_counted_per_trial():
+    """Commands far outside the robot (normalisation std 5): every reference the control PC gets is
+    inside the envelope, and the trial's link figures count the replies the server held."""
+    from ssm_imitation.robot.limits import reference_envelope
+
+    encoder = _encoder(_cfg())
+    encoder.set_normalization(torch.zeros(16), torch.ones(16), _home(), torch.full((16,), 5.0))
+    with local_server(make_policy(encoder), KEY) as server:
+        link = LinkPolicy(PolicyClient(*server.address, KEY), 1.0, 3)
+        got = np.stack(_drive(link, _observations(12)))
+        low, high = reference_envelope()
+        assert ((got >= low) & (got <= high)).all()
+        assert 0 < link.trial_stats()["held"] == server.held <= 12
+        before = server.held
+        _drive(link, _observations(3))  # the next trial counts its own
+        assert link.trial_stats()["held"] == server.held - before > 0
+
+
 def test_a_silent_server_stops_every_trial_as_link_lost(tmp_path):
     silent = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     silent.bind(("127.0.0.1", 0))

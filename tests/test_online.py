@@ -28,7 +28,7 @@ from ssm_imitation.evaluate.metrics import (
     trajectory_error,
     wilson_interval,
 )
-from ssm_imitation.evaluate.online import evaluate_online, run_trials, trial_seeds
+from ssm_imitation.evaluate.online import evaluate_online, run_trials, summarize, trial_record, trial_seeds
 from ssm_imitation.evaluate.online_report import (
     details_table,
     success_table,
@@ -322,6 +322,34 @@ def test_constant_policy_holds_still_and_times_out(home):
     assert not trial.saturated and not trial.at_joint_limit
     drift = np.abs(trial.follower - home[:8].numpy()).max()
     assert drift < 0.01, f"a constant command should hold the arm still, it moved {drift:.4f} rad"
+
+
+def test_a_command_outside_the_robot_is_held_counted_and_recorded(home):
+    """In process the controller holds an action to the joint ranges and torque limits: a command
+    5 rad and 50 N*m outside moves the arm exactly as the held command does (bit for bit), each
+    such period is counted in the trial, and a command inside is never counted."""
+    from ssm_imitation.robot.limits import reference_envelope
+
+    cfg = _cfg("task.max_duration=0.5")
+    low, high = reference_envelope()
+    outside = home.clone()
+    outside[0], outside[9] = float(high[0]) + 5.0, float(low[9]) - 50.0  # joint 1 angle, joint 2 torque
+    held = torch.as_tensor(np.clip(outside.double().numpy(), low, high), dtype=torch.float32)
+    policy = make_policy(Constant(outside))
+    env, subs = _eval_env(cfg, policy, 0.1)
+    try:
+        (wild,) = run_trials(env, subs, policy, _seeds(cfg))
+        (tame,) = run_trials(env, subs, make_policy(Constant(held)), _seeds(cfg))
+    finally:
+        env.close()
+    assert wild.held_commands == len(wild.reference) == 5 and tame.held_commands == 0
+    np.testing.assert_array_equal(wild.follower, tame.follower)  # held, not refused: the same motion
+    assert np.abs(wild.follower[-1] - home[:8].numpy()).max() > 0.05  # the held command moved the arm
+    records = [trial_record(t, 0.1, 2.0, None, None) for t in (wild, tame)]
+    assert [r["held_commands"] for r in records] == [5, 0] and [r["link_held"] for r in records] == [None, None]
+    summary = summarize(records, 2.0)
+    assert summary["held_commands"] == 5 and summary["trials_with_held_commands"] == 1
+    assert "| commands held to the robot's joint ranges and torque limits | 5 (in 1 trials) |" in details_table(summary)
 
 
 def test_trial_placements_are_within_5_mm_and_differ(home):

@@ -18,26 +18,33 @@ import numpy as np
 import pytest
 import torch
 from tensordict import TensorDict
+from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import step_mdp
 
 from ssm_imitation import load_policy
 from ssm_imitation.config import compose, resolved
-from ssm_imitation.keys import ACTION, IS_INIT, OBSERVATION
+from ssm_imitation.keys import ACTION, IS_INIT, NEXT, OBSERVATION
 from ssm_imitation.policy.link import (
     DATAGRAM_SIZE,
     EPISODE_START,
+    HELD,
     KIND_REPLY,
     KIND_REQUEST,
+    MAX_SEQ,
     REJECT_REASONS,
     LinkError,
     PolicyClient,
     PolicyServer,
     latency_stats,
     make_key_file,
+    observation_envelope,
     pack,
     read_key_file,
+    session_mark_file,
+    session_start,
     unpack,
 )
+from ssm_imitation.robot.limits import reference_envelope
 from ssm_imitation.serve import make_server
 from ssm_imitation.train.checkpoint import MODEL_FILE, build_model, save_checkpoint
 
@@ -49,13 +56,15 @@ ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
-    """A run folder as the trainer writes it: an untrained Mamba with non-trivial normalisation."""
+    """A run folder as the trainer writes it: an untrained Mamba with non-trivial normalisation,
+    its commands about the middle of the robot's envelope (none of them held)."""
     torch.manual_seed(0)
     config = resolved(compose(["+model=mamba"]))
     model = build_model(config["model"])
     g = torch.Generator().manual_seed(1)
+    low, high = (torch.as_tensor(b, dtype=torch.float32) for b in reference_envelope())
     model.set_normalization(torch.randn(16, generator=g), 0.5 + torch.rand(16, generator=g),
-                            torch.randn(16, generator=g), 0.5 + torch.rand(16, generator=g))
+                            (low + high) / 2, (0.02 + 0.03 * torch.rand(16, generator=g)) * (high - low))
     folder = tmp_path_factory.mktemp("run")
     save_checkpoint(folder / MODEL_FILE, model.state_dict(), config, {"complete": True})
     return folder
@@ -148,7 +157,7 @@ def test_every_kind_of_bad_datagram_is_rejected_counted_and_never_stepped(run, w
     reason, and the state goes on as if it had not been sent."""
     server = make_server(run, KEY)
     try:
-        obs, session = episode(0), 7
+        obs, session = episode(0), session_start()
         good = requests(obs, session)
         got = [action(server.handle(good[k], ("127.0.0.1", 5000))) for k in range(3)]
         sender = ("127.0.0.1", 5000)
@@ -181,7 +190,7 @@ def test_every_kind_of_bad_datagram_is_rejected_counted_and_never_stepped(run, w
         got += [action(server.handle(d, sender)) for d in good[3:]]
         np.testing.assert_array_equal(np.stack(got), want[0])
         # an ended session's episode start, replayed, is refused: a session is never reused
-        server.handle(requests(episode(1), 99)[0], sender)
+        server.handle(requests(episode(1), session_start(session))[0], sender)
         assert server.handle(good[0], sender) is None and server.rejected["replay"] == 1
     finally:
         server.close()
@@ -229,7 +238,7 @@ def test_after_the_1e20_probe_replies_are_finite_and_equal_a_clean_run(run, want
     # the envelope rejects the probe without stepping: the run goes on exactly as a clean one
     server = make_server(run, KEY)
     try:
-        session, got = 11, []
+        session, got = session_start(), []
         for k, data in enumerate(requests(obs, session)):
             if k == 10:
                 assert server.handle(pack(KEY, KIND_REQUEST, 0, session, 11, probe.tolist()), ("h", 1)) is None
@@ -241,7 +250,7 @@ def test_after_the_1e20_probe_replies_are_finite_and_equal_a_clean_run(run, want
     # without the envelope the state guard catches it: the state restarts, no later reply is NaN
     server = make_server(run, KEY, envelope=False)
     try:
-        session, got = 12, []
+        session, got = session_start(), []
         datagrams = requests(obs[:10], session) + [pack(KEY, KIND_REQUEST, 0, session, 11, probe.tolist())] + \
             [pack(KEY, KIND_REQUEST, 0, session, 12 + k, o.tolist()) for k, o in enumerate(obs[10:])]
         replies = [server.handle(d, ("h", 1)) for d in datagrams]
@@ -414,3 +423,154 @@ def test_cli_stops_cleanly_on_ctrl_c_and_on_kill(run, stop):
     finally:
         proc.kill()
     assert proc.returncode == 0 and "Traceback" not in err and "answered 0 of 0 datagrams" in err, err
+
+
+# ---------------------------------------------------------------- replays, sessions, the output bound
+
+
+class Echo(TensorDictModuleBase):
+    """A stateless executed policy for the session rules: the command is the observation."""
+
+    in_keys, out_keys = [OBSERVATION, IS_INIT], [ACTION]
+
+    def forward(self, td):
+        td.set(ACTION, td.get(OBSERVATION).clone())
+        td.set(NEXT, TensorDict({}, td.batch_size))
+        return td
+
+
+A, B, C = ("10.0.0.1", 5000), ("10.0.0.2", 5000), ("10.0.0.3", 5000)
+
+
+def test_a_recorded_session_is_refused_after_a_restart_and_the_control_pc_keeps_the_link(run, tmp_path, want):
+    """A session recorded off the wire, replayed (from another address) to the server restarted with
+    the same key: no reply at all, and the real control PC's new episode, interleaved with the
+    replay, is answered step for step."""
+    key_file = make_key_file(tmp_path / "link.key")
+    key, mark = read_key_file(key_file), session_mark_file(key_file)
+    first = make_server(run, key, mark_file=mark)
+    try:
+        recorded = requests(episode(0), session_start(), key)
+        assert all(first.handle(d, A) is not None for d in recorded)
+    finally:
+        first.close()
+    assert int(mark.read_text()) == unpack(key, recorded[0], KIND_REQUEST)[1][1]
+    restarted = make_server(run, key, mark_file=mark)
+    try:
+        real = requests(episode(1), session_start(), key)
+        got = []
+        for replayed, ours in zip(recorded, real):
+            assert restarted.handle(replayed, B) is None
+            reason, fields = unpack(key, restarted.handle(ours, A) or b"", KIND_REPLY)
+            got.append(np.array(fields[3], dtype=np.float32))
+        np.testing.assert_array_equal(np.stack(got), want[1])
+        assert restarted.rejected["replay"] == 1 and restarted.rejected["session"] + restarted.rejected["busy"] == STEPS - 1
+        assert restarted.answered == STEPS
+    finally:
+        restarted.close()
+
+
+def test_a_session_replayed_after_4097_newer_ones_is_refused():
+    server = PolicyServer(Echo(), KEY)
+    try:
+        obs = episode(0)[0].tolist()
+        old = pack(KEY, KIND_REQUEST, EPISODE_START, session := session_start(), 1, obs)
+        assert server.handle(old, A) is not None
+        for _ in range(4097):
+            session = session_start(session)
+            assert server.handle(pack(KEY, KIND_REQUEST, EPISODE_START, session, 1, obs), A) is not None
+        assert server.handle(old, A) is None and server.rejected["replay"] == 1
+    finally:
+        server.close()
+
+
+def test_a_session_start_off_the_servers_clock_is_refused():
+    server = PolicyServer(Echo(), KEY, clock_bound_s=30.0)
+    try:
+        obs = episode(0)[0].tolist()
+        for skew_s in (-60.0, 60.0):  # a recording older than the bound (the mark lost), a clock far ahead
+            start = session_start() + int(skew_s * 1e6)
+            assert server.handle(pack(KEY, KIND_REQUEST, EPISODE_START, start, 1, obs), A) is None
+        assert server.rejected["clock"] == 2 and server.mark == 0  # a refused start moves no mark
+        assert server.handle(pack(KEY, KIND_REQUEST, EPISODE_START, session_start(), 1, obs), A) is not None
+    finally:
+        server.close()
+
+
+def test_resending_the_last_datagram_does_not_hold_the_session():
+    """Retries are answered from the cache but hold nothing: a replayer resending the owner's last
+    datagram (from the owner's address) cannot keep another control PC out past the timeout."""
+    server = PolicyServer(Echo(), KEY, session_timeout_s=0.3)
+    try:
+        obs = episode(0)
+        ours = requests(obs[:3], session_start())
+        assert all(server.handle(d, A) is not None for d in ours)
+        t_end = time.monotonic() + 0.5
+        while time.monotonic() < t_end:
+            assert server.handle(ours[-1], A) is not None  # the cached reply
+            time.sleep(0.02)
+        assert server.retries > 10 and server.answered == 3
+        assert server.handle(requests(obs[:1], session_start())[0], C) is not None  # the other PC takes over
+        assert server.owner == C and server.rejected["busy"] == 0
+    finally:
+        server.close()
+
+
+def test_the_clients_sequence_running_out_starts_a_new_session(run):
+    server = make_server(run, KEY)
+    client = PolicyClient(*server.address, KEY)
+    try:
+        obs = episode(0)
+        assert server.handle(client.request(obs[0], episode_start=True), A) is not None
+        old = client.session
+        client.seq = MAX_SEQ - 1
+        assert server.handle(client.request(obs[1]), A) is not None  # seq 2**32 - 1: the last one
+        data = client.request(obs[2])
+        flags, session, seq, _ = unpack(KEY, data, KIND_REQUEST)[1]
+        assert flags == EPISODE_START and session > old and seq == 1
+        assert server.handle(data, A) is not None and server.session == session
+    finally:
+        client.close()
+        server.close()
+
+
+def _adversarial(n: int) -> np.ndarray:
+    """[n, 16] observations inside the envelope, each channel alternating between its two ends
+    (a different phase per channel), the worst a policy can be fed without being rejected."""
+    low, high = observation_envelope()
+    flip = (np.arange(n)[:, None] // (1 + np.arange(16)[None] % 3)) % 2
+    return np.where(flip == 1, high, low).astype(np.float32)
+
+
+ENCODER_MODELS = {"mamba": ["+model=mamba", "model.d_model=16"], "lstm": ["+model=lstm", "model.hidden=16"],
+                  "transformer": ["+model=transformer", "model.d_model=8", "model.n_heads=2", "model.n_layers=1",
+                                  "model.d_ff=16", "window.length=10"],
+                  "replay": ["+model=replay"]}
+
+
+@pytest.mark.parametrize("name", list(ENCODER_MODELS))
+def test_every_served_reference_of_every_encoder_stays_inside_the_robots_envelope(name, tmp_path):
+    """1,000 adversarial in-envelope observations to each encoder, its commands scaled far beyond
+    the robot (normalisation std 100, no output bound of its own): every reply inside the joint
+    ranges and torque limits, each held one counted and flagged."""
+    torch.manual_seed(0)
+    config = resolved(compose(ENCODER_MODELS[name]))
+    model = build_model(config["model"])
+    model.set_normalization(torch.zeros(16), torch.full((16,), 3.0), torch.zeros(16), torch.full((16,), 100.0))
+    if name == "replay":
+        model.fit([torch.linspace(-20, 20, 200)[:, None].expand(200, 16).contiguous()])
+    save_checkpoint(tmp_path / MODEL_FILE, model.state_dict(), config, {"complete": True})
+    server = make_server(tmp_path, KEY)
+    try:
+        low, high = reference_envelope()
+        replies = [server.handle(d, A) for d in requests(_adversarial(1000), session_start())]
+        assert server.answered == 1000
+        fields = [unpack(KEY, r, KIND_REPLY)[1] for r in replies]
+        got = np.array([f[3] for f in fields], dtype=np.float64)
+        assert ((got >= low) & (got <= high)).all()
+        held = np.array([bool(f[0] & HELD) for f in fields])
+        assert 0 < server.held == held.sum() and held.mean() > 0.5  # the policy left the envelope: held
+        at_bound = np.isin(got[held].astype(np.float32), np.concatenate(server.bounds)).any(axis=1)
+        assert at_bound.all()  # a held reply sits at a bound (the float32 bound next inside the robot's)
+    finally:
+        server.close()

@@ -9,6 +9,7 @@ gripper finger A; finger B follows through the gripper's equality constraint.
     ctrl.set_reference(PolicyReference("hold"))                   # env.step(action[16]) feeds it
     ctrl.signals()    # {("follower"|"leader", "pos"|"vel"|"torque"): [8]} at the latest substep
     ctrl.saturated()  # any axis at its torque limit since the last call
+    ctrl.held         # env actions held to the joint ranges and torque limits since the reset
 
 robosuite finds composite-controller configs by name in its own package folder
 (`load_composite_controller_config(controller="BILATERAL")` reads
@@ -18,8 +19,9 @@ robosuite finds composite-controller configs by name in its own package folder
 they are missing or differ; a read-only robosuite install gets a warning instead.
 
 The env action (16 values: leader angles rad [8], leader torques N*m [8]) goes to the reference's
-`set` when it is a `PolicyReference` (the default one, in the config's `policy_reference` mode) and
-is ignored under teleoperation. The reference survives
+`set` when it is a `PolicyReference` (the default one, in the config's `policy_reference` mode),
+held to the joint ranges and servo torque limits (`action_limits`; each action that had to be
+held is counted in `held`), and is ignored under teleoperation. The reference survives
 env resets (robosuite rebuilds the controller on reset; the robot hands the reference over).
 """
 
@@ -213,6 +215,7 @@ class BilateralCompositeController(CompositeController):
         low.setflags(write=False)
         high.setflags(write=False)
         self._limits = (low, high)
+        self.held = 0
 
     @property
     def part(self) -> BilateralJointController:
@@ -222,11 +225,17 @@ class BilateralCompositeController(CompositeController):
         self._action_split_indexes[PART] = (0, 2 * N_AXES)
 
     def set_goal(self, all_action):
-        """Policy reference, clipped to the joint ranges (rad) and servo torque limits (N*m)."""
-        self.part.set_goal(np.clip(all_action, *self._limits))
+        """Policy reference, held to the joint ranges (rad) and servo torque limits (N*m); an action
+        outside them as float32 tells (the env's float32 action spec: a command at a bound's
+        float32 value is at the bound) counts in `held`."""
+        goal = np.clip(all_action, *self._limits)
+        if not np.array_equal(goal.astype(np.float32), np.asarray(all_action, dtype=np.float32)):
+            self.held += 1
+        self.part.set_goal(goal)
 
     def reset(self):
         self.part.reset_goal()
+        self.held = 0
 
     def update_state(self):
         pass  # joint space: no end-effector origin to track

@@ -464,6 +464,11 @@ class TaskEnv(ManipulationEnv):
         """Some axis hit its torque limit during this trial."""
         return self.history.saturated
 
+    @property
+    def held_commands(self) -> int:
+        """Actions of this trial held to the joint ranges and torque limits (the controller's `held`)."""
+        return int(self.robots[0].composite_controller.held)
+
     def item_pose(self) -> np.ndarray:
         """[7] pose of the task object: centre (m) + quaternion (w, x, y, z)."""
         a = self._item_qpos[0]

@@ -35,7 +35,8 @@ class LinkPolicy(TensorDictModuleBase):
 
     `deadline_s` (s, wall time) per reply; after `max_misses` consecutive misses `stopped` is True and
     the action is the hold command. Per trial (since the last episode start): `misses`, `rtt_s`
-    (round trips, s, of the replies seen), `stopped`.
+    (round trips, s, of the replies seen), `stopped`, and the client's `held` (replies the server
+    held to the robot's envelope).
     """
 
     def __init__(self, client: PolicyClient, deadline_s: float, max_misses: int, pos_index: slice | None = slice(0, N_AXES)):
@@ -52,6 +53,7 @@ class LinkPolicy(TensorDictModuleBase):
         start = bool(td.get(IS_INIT).reshape(-1)[0])
         if start:
             self.client.rtt_s.clear()
+            self.client.held = 0
             self.misses = self.run_of_misses = 0
             self.stopped = False
             self.last = self.hold(obs, None)  # what a first missed reply holds: the arm where it is
@@ -79,16 +81,18 @@ class LinkPolicy(TensorDictModuleBase):
         return cmd
 
     def trial_stats(self) -> dict:
-        """The link's figures of the current trial: round trip p50 / p99 / max (ms), misses, stopped."""
+        """The link's figures of the current trial: round trip p50 / p99 / max (ms), misses, stopped,
+        replies held to the robot's envelope by the server."""
         return {**latency_stats(self.client.rtt_s), "replies": len(self.client.rtt_s), "misses": self.misses,
-                "stopped": self.stopped, "rtt_s": list(self.client.rtt_s)}
+                "stopped": self.stopped, "held": self.client.held, "rtt_s": list(self.client.rtt_s)}
 
 
 @contextlib.contextmanager
-def local_server(actor, key: bytes, envelope: tuple[np.ndarray, np.ndarray] | None = None) -> Iterator[PolicyServer]:
+def local_server(actor, key: bytes, envelope: tuple[np.ndarray, np.ndarray] | None = None,
+                 mark_file=None) -> Iterator[PolicyServer]:
     """Serve `actor` (an executed policy) on a free loopback port in a daemon thread, for the block;
-    `envelope` (low, high) as `PolicyServer`'s."""
-    server = PolicyServer(actor, key, "127.0.0.1", 0, envelope=envelope)
+    `envelope` (low, high) and `mark_file` as `PolicyServer`'s."""
+    server = PolicyServer(actor, key, "127.0.0.1", 0, envelope=envelope, mark_file=mark_file)
     threads = torch.get_num_threads()  # intra-op threads are per thread: the served steps compute as this thread's
 
     def serve():

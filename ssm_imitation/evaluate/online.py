@@ -48,7 +48,7 @@ from ssm_imitation.evaluate.envelope import Envelope, channel_names
 from ssm_imitation.evaluate.link import LINK_LOST, LinkPolicy, link_key, local_server, parse_address, rollout
 from ssm_imitation.keys import ACTION, DONE, FOLLOWER, LEADER, N_AXES, NEXT, OBJECTS, OBSERVATION, POS
 from ssm_imitation.policy import execution_period, make_policy, policy_primers
-from ssm_imitation.policy.link import PolicyClient, latency_stats, observation_envelope
+from ssm_imitation.policy.link import PolicyClient, latency_stats, observation_envelope, session_mark_file
 from ssm_imitation.seeding import derive_seed
 
 log = logging.getLogger(__name__)
@@ -108,6 +108,7 @@ class Trial:
     contacts: list  # contact events [(t s, kind)]: "gripper", "fixture_side" (a wall or rim), "fixture_floor"
     scene: dict | None  # the trial's scene draw (envs.scene.Scene)
     link: dict | None = None  # through the link: LinkPolicy.trial_stats() (round trips ms, misses, stopped)
+    held_commands: int = 0  # commands held to the robot's joint ranges and torque limits (server or controller)
 
 
 def run_trials(env, subs: Sequence, policy: TensorDictModuleBase, seeds: list[int], first_index: int = 0,
@@ -153,6 +154,10 @@ def run_trials(env, subs: Sequence, policy: TensorDictModuleBase, seeds: list[in
         if link and policy.stopped:
             success, failure_kind = (None if success is None else False), LINK_LOST
         history = sub.history
+        held = sub.held_commands + (policy.client.held if link else 0)  # by the controller, or by the server
+        if held:
+            log.warning("trial %d: %d of %d commands held to the robot's joint ranges and torque limits",
+                        first_index + i, held, n)
         nominal = sub.anchors()
         offsets = [float(np.linalg.norm(d[OBJECTS, name][0, :2].double().numpy() - nominal[name][:2])) * 1e3
                    for name in sub.object_poses() if name in nominal]
@@ -164,7 +169,7 @@ def run_trials(env, subs: Sequence, policy: TensorDictModuleBase, seeds: list[in
             phase=history.phase_reached(bool(success)) if sub.object_poses() else None,
             phase_times={**history.phase_times, **({PHASES[-1]: round(n * sub.control_period, 6)} if success else {})},
             contacts=[list(c) for c in history.events], scene=None if sub.scene is None else sub.scene.as_dict(),
-            link=policy.trial_stats() if link else None))
+            link=policy.trial_stats() if link else None, held_commands=held))
     return trials
 
 
@@ -187,6 +192,7 @@ def trial_record(trial: Trial, dt: float, cutoff_hz: float, demos_pos: list[np.n
         "left_envelope_s": None if exit_ is None else exit_[0], "left_envelope_in": None if exit_ is None else exit_[1],
         "wall_contacts": len(fixture), "first_wall_contact_s": fixture[0] if fixture else None,
         "placement_mm": trial.placement_mm, "saturated": trial.saturated, "at_joint_limit": trial.at_joint_limit,
+        "held_commands": trial.held_commands,
         "steps": len(trial.reference), "duration_s": round(len(trial.reference) * dt, 6),
         "jerk_reference": M.mean_squared_jerk(ref_arm, dt) if long else None,
         "jerk_follower": M.mean_squared_jerk(fol_arm, dt) if long else None,
@@ -202,7 +208,7 @@ def trial_record(trial: Trial, dt: float, cutoff_hz: float, demos_pos: list[np.n
     }
 
 
-LINK_FIELDS = ("rtt_p50_ms", "rtt_p99_ms", "rtt_max_ms", "replies", "misses", "stopped")  # per trial, None in-process
+LINK_FIELDS = ("rtt_p50_ms", "rtt_p99_ms", "rtt_max_ms", "replies", "misses", "stopped", "held")  # None in-process
 
 
 def phase_tally(phases: list[str | None]) -> dict[str, int]:
@@ -240,6 +246,8 @@ def summarize(records: list[dict], cutoff_hz: float) -> dict:
         signals[r["left_envelope_in"]] = signals.get(r["left_envelope_in"], 0) + 1
     out["left_envelope_in"] = dict(sorted(signals.items(), key=lambda kv: -kv[1]))
     out["wall_contacts"] = _mean(records, "wall_contacts")
+    out["held_commands"] = int(sum(r["held_commands"] for r in records))  # held to the robot's envelope
+    out["trials_with_held_commands"] = int(sum(r["held_commands"] > 0 for r in records))
     for key in ("saturated", "at_joint_limit", "jerk_reference", "jerk_follower", "hf_share_reference",
                 "hf_share_follower", "hf_rms_reference", "hf_rms_follower", "tracking_rms", "trajectory_rms",
                 "stops_after_two"):
@@ -348,7 +356,8 @@ def evaluate_online(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cf
         if udp:  # (evaluate.batch is 1: the schema's rule; run_trials refuses a batched env)
             key = link_key(ev.link_key_file)
             if ev.link_address is None:
-                server = stack.enter_context(local_server(policy, key, observation_envelope(obs_signals)))
+                mark = None if ev.link_key_file is None else session_mark_file(ev.link_key_file)
+                server = stack.enter_context(local_server(policy, key, observation_envelope(obs_signals), mark))
                 address = server.address
             else:
                 address = parse_address(ev.link_address)
@@ -416,9 +425,9 @@ def _link_summary(trials: list[Trial], server, deadline_s: float) -> dict:
     misses = [t.link["misses"] for t in trials]
     return {"deadline_ms": 1e3 * deadline_s, **latency_stats(rtt), "replies": len(rtt), "misses": int(sum(misses)),
             "misses_max_per_trial": int(max(misses)), "trials_with_misses": int(sum(m > 0 for m in misses)),
-            "stopped": int(sum(bool(t.link["stopped"]) for t in trials)),
+            "stopped": int(sum(bool(t.link["stopped"]) for t in trials)), "held": int(sum(t.link["held"] for t in trials)),
             "server": None if server is None else {"answered": server.answered, "retries": server.retries,
-                                                   "state_resets": server.state_resets,
+                                                   "state_resets": server.state_resets, "held": server.held,
                                                    "rejected": dict(server.rejected)}}
 
 

@@ -89,6 +89,9 @@ def details_table(summary: dict) -> str:
         median = "-" if summary["left_envelope_median_s"] is None else f"{summary['left_envelope_median_s']:.1f} s"
         rows.append(("trials that left the demonstrations' envelope (first signal)",
                      f"{summary['left_envelope']}/{summary['trials']} ({where}); median time {median}"))
+    if "held_commands" in summary:
+        rows.append(("commands held to the robot's joint ranges and torque limits",
+                     f"{summary['held_commands']} (in {summary['trials_with_held_commands']} trials)"))
     if summary.get("link"):
         ln = summary["link"]
         rtt = "-" if ln["rtt_p50_ms"] is None else f"{ln['rtt_p50_ms']:.2f} / {ln['rtt_p99_ms']:.2f} / {ln['rtt_max_ms']:.2f}"

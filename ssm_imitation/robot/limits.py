@@ -28,3 +28,11 @@ def axis_limits() -> AxisLimits:
     for a in (ranges, torque):
         a.setflags(write=False)
     return AxisLimits(ranges[:, 0], ranges[:, 1], torque)
+
+
+def reference_envelope() -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) [16] of a reference the robot can follow: the leader angles within the joint
+    ranges (rad), then the leader torques within the servo limits (N*m). What the bilateral
+    controller holds a command to in process, and what the learning server holds a reply to."""
+    lim = axis_limits()
+    return np.concatenate([lim.angle_low, -lim.torque]), np.concatenate([lim.angle_high, lim.torque])
