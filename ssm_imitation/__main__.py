@@ -8,8 +8,13 @@ or add a stage to a finished one, run again with `hydra.run.dir=<run folder>`.
 
 Before any stage the whole config is checked (`ssm_imitation.config_schema`): each problem is one
 line `error: <key>=<value>: <what is allowed>` and the exit code is 2; the run folder's records
-(config.yaml, metrics.json, .hydra/) are written only once a run is accepted. Exit codes: 0 done,
-1 bad data or checkpoint, 2 config rejected, 130 interrupted (finished work kept; run again to resume).
+(config.yaml, metrics.json, .hydra/) are written only once a run is accepted. One app at a time
+holds a run folder (`RUN_LOCK`, an flock released when the process ends): a second one is
+refused. A run that fails after it was accepted (training diverged, bad data, out of memory)
+says so in one line and is marked in metrics.json (`run.status: failed`, `run.error`). Exit
+codes: 0 done, 1 bad data or checkpoint (or out of memory), 2 config rejected (also a diverged
+training, a run folder in use), 130 interrupted by Ctrl-C, 143 by SIGTERM (finished work kept; run
+again to resume).
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from ssm_imitation.config import ConfigError, conf_dir, hydra_argv, register_resolvers
 from ssm_imitation.config_schema import InvalidConfig, validate_config
+from ssm_imitation.errors import Terminated, interrupt_on_sigterm
 
 register_resolvers()
 log = logging.getLogger("ssm_imitation")
@@ -36,6 +42,7 @@ if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
 
 RECORD_FILE = "config.yaml"  # the resolved config of the run, written once the run is accepted
 HYDRA_RECORDS = ".hydra"  # Hydra's records of the job (config, hydra, overrides), written by the app with config.yaml
+RUN_LOCK = ".app.lock"  # held by the app running in a run folder (its pid inside)
 
 
 def check_run_folder(run_dir: Path, key: str) -> None:
@@ -76,22 +83,24 @@ def run(cfg: DictConfig, run_dir: Path, choices: dict, records: dict[str, str] |
 
     Nothing is written into `run_dir` until the run is accepted: the whole config passed
     `validate_config` (InvalidConfig otherwise), the folder holds no run of another training
-    config, the training demos fit the window (ConfigError otherwise) and, without the train stage,
-    the folder has this config's checkpoint to evaluate (CheckpointError). Then config.yaml, the
-    "run" section of metrics.json and `records` (path in `run_dir` -> text) are written.
+    config, the training demos fit the window (ConfigError otherwise), without the train stage
+    the folder has this config's checkpoint to evaluate (CheckpointError), and no other app holds
+    the folder (ConfigError). Then config.yaml, the "run" section of metrics.json and `records`
+    (path in `run_dir` -> text) are written, and the stages run holding the folder; an error in
+    them marks the run failed in metrics.json (`run.status`, `run.error`) and is raised again.
     """
     validate_config(cfg, choices)
     from ssm_imitation.config import resolved
     from ssm_imitation.data import demo_folder
     from ssm_imitation.data.atomic import atomic_write_text
-    from ssm_imitation.report import update_metrics, write_report
-    from ssm_imitation.train import load_policy, train, train_key
-    from ssm_imitation.train.checkpoint import borrow_training
+    from ssm_imitation.report import update_metrics
+    from ssm_imitation.train import load_policy, train_key
     from ssm_imitation.train.trainer import check_lengths
 
     seed = int(cfg.seed)
     key = train_key(cfg)
     check_run_folder(run_dir, key)
+    _check_free(run_dir)  # early, before collecting or loading anything (taken for good below)
     stages = set(cfg.stages)
     folder = demo_folder(cfg.data.root, cfg.task, cfg.collect, cfg.bilateral, seed=seed)  # the one place
     demos, policy = None, None
@@ -106,14 +115,63 @@ def run(cfg: DictConfig, run_dir: Path, choices: dict, records: dict[str, str] |
     elif {"evaluate_offline", "evaluate_online"} & stages:
         policy = load_policy(run_dir)  # this config's (check_run_folder), or CheckpointError: nothing to evaluate
 
-    # accepted: the run's records
-    for name, text in {RECORD_FILE: OmegaConf.to_yaml(resolved(cfg)), **(records or {})}.items():
-        atomic_write_text(run_dir / name, text)
-    metrics = update_metrics(run_dir, "run", {
-        "model": choices.get("model"), "task": cfg.task.name, "window": cfg.window.name,
-        "a_init": cfg.a_init.name if "a_init" in cfg.model else None, "seed": seed, "train_key": key})
-    logger = _logger(cfg, run_dir, choices)  # after the acceptance: it makes <run>/logs
+    with _holding(run_dir):
+        # accepted: the run's records
+        for name, text in {RECORD_FILE: OmegaConf.to_yaml(resolved(cfg)), **(records or {})}.items():
+            atomic_write_text(run_dir / name, text)
+        metrics = update_metrics(run_dir, "run", {
+            "model": choices.get("model"), "task": cfg.task.name, "window": cfg.window.name,
+            "a_init": cfg.a_init.name if "a_init" in cfg.model else None, "seed": seed, "train_key": key})
+        try:
+            return _stages(cfg, run_dir, choices, key, folder, metrics, demos, policy, share_from)
+        except Exception as e:  # the run's records say it failed, and why (the app prints the line)
+            update_metrics(run_dir, "run", {**metrics["run"], "status": "failed", "error": _first_line(e)})
+            raise
 
+
+def _in_use(run_dir: Path, who: str) -> ConfigError:
+    return ConfigError(f"{run_dir} is in use by another run of the app ({who}); wait for it to end, "
+                       "or use another run folder")
+
+
+def _check_free(run_dir: Path) -> None:
+    """ConfigError if another app holds `run_dir` now (nothing is created or written)."""
+    from ssm_imitation.data.lock import lock_holder
+
+    holder = lock_holder(run_dir / RUN_LOCK)
+    if holder is not None:
+        raise _in_use(run_dir, "this process" if holder == str(os.getpid()) else f"process {holder}")
+
+
+def _holding(run_dir: Path):
+    """The lock of `run_dir` (`RUN_LOCK`), held for a `with` block; ConfigError if another app
+    holds it (a second job into one folder would train and log every epoch twice)."""
+    from ssm_imitation.data.lock import LockHeld, hold_lock
+
+    run_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        return hold_lock(run_dir / RUN_LOCK, wait=False)
+    except LockHeld as e:
+        raise _in_use(run_dir, "this process" if e.mine else f"process {e.holder}") from None
+
+
+def _first_line(e: BaseException) -> str:
+    """The first line of an error's message (its type's name when it has none)."""
+    text = str(e).strip()
+    return text.splitlines()[0] if text else type(e).__name__
+
+
+def _stages(cfg: DictConfig, run_dir: Path, choices: dict, key: str, folder: Path, metrics: dict, demos, policy,
+            share_from: Path | None) -> dict:
+    """The stages of an accepted run (see `run`) after its records; `demos` and `policy` as `run`
+    loaded them (None if it did not). Returns metrics.json's content."""
+    from ssm_imitation.config import resolved
+    from ssm_imitation.report import update_metrics, write_report
+    from ssm_imitation.train import train
+    from ssm_imitation.train.checkpoint import borrow_training
+
+    seed, stages = int(cfg.seed), set(cfg.stages)
+    logger = _logger(cfg, run_dir, choices)  # after the acceptance: it makes <run>/logs
     if "train" in stages:
         lender = borrow_training(run_dir, key, share_from) if share_from is not None else None
         if lender is not None:
@@ -174,11 +232,15 @@ def _logger(cfg: DictConfig, run_dir: Path, choices: dict):
 
 
 def _user_errors() -> tuple[type[BaseException], ...]:
-    """Errors in the data or a checkpoint that are the user's to fix: shown as one line, no traceback."""
+    """Errors in the data, a checkpoint or the link's key that are the user's to fix, and running
+    out of memory: shown as one line, no traceback."""
+    import torch
+
     from ssm_imitation.data import DatasetError
+    from ssm_imitation.policy.link import LinkError
     from ssm_imitation.train import CheckpointError
 
-    return CheckpointError, DatasetError
+    return CheckpointError, DatasetError, LinkError, MemoryError, torch.OutOfMemoryError
 
 
 def _hydra_records(cfg: DictConfig) -> dict[str, str]:
@@ -249,20 +311,26 @@ def main(cfg: DictConfig) -> dict:
         _reject(run_dir, e.problems)
     except ConfigError as e:
         _reject(run_dir, [str(e)])
-    except KeyboardInterrupt:
-        print(f"interrupted; resume with hydra.run.dir={run_dir}", file=sys.stderr)
-        raise SystemExit(130) from None
+    except KeyboardInterrupt as e:  # Ctrl-C, or SIGTERM (Terminated)
+        how = "terminated (SIGTERM)" if isinstance(e, Terminated) else "interrupted"
+        print(f"{how}; resume with hydra.run.dir={run_dir}", file=sys.stderr)
+        raise SystemExit(getattr(e, "exit_code", 130)) from None
     except _user_errors() as e:
-        raise SystemExit(f"error: {e}") from None
+        if isinstance(e, MemoryError) or "out of memory" in str(e):
+            raise SystemExit(f"error: out of memory ({_first_line(e)}); use smaller sizes (model widths and layers, "
+                             "train.batch_size, window.length)") from None
+        raise SystemExit(f"error: {_first_line(e)}") from None
 
 
 def cli() -> None:
-    """`python -m ssm_imitation` and the console script `ssm-imitation`: Hydra's flags anywhere on the line."""
+    """`python -m ssm_imitation` and the console script `ssm-imitation`: Hydra's flags anywhere on
+    the line; SIGTERM stops it as Ctrl-C does (`errors.interrupt_on_sigterm`)."""
+    interrupt_on_sigterm()
     sys.argv[1:] = hydra_argv(sys.argv[1:])
     try:
         main()
-    except KeyboardInterrupt:  # before the run started (imports, config composition)
-        raise SystemExit(130) from None
+    except KeyboardInterrupt as e:  # before the run started (imports, config composition)
+        raise SystemExit(getattr(e, "exit_code", 130)) from None
 
 
 if __name__ == "__main__":

@@ -8,7 +8,8 @@ app's config with a run folder that names no model; Hydra's flags (--cfg job, --
 --multirun) go anywhere on the command line (`config.hydra_argv`).
 
 The config is checked first, as by the app (one line per problem, exit code 2); Ctrl-C keeps the
-finished demonstrations, says how many and where, and exits with code 130 (run again to resume).
+finished demonstrations, says how many and where, and exits with code 130 (run again to resume);
+SIGTERM does the same with exit code 143.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import hydra
 from omegaconf import DictConfig
 
 from ssm_imitation.config import conf_dir, hydra_argv
+from ssm_imitation.errors import Terminated, interrupt_on_sigterm
 
 if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
     os.environ.setdefault("MUJOCO_GL", "egl")  # headless offscreen rendering (stills); read when mujoco is first imported
@@ -44,20 +46,22 @@ def main(cfg: DictConfig) -> None:
         print(collect(cfg.task, cfg.collect, cfg.bilateral, folder, seed=int(cfg.seed)))
     except DatasetError as e:
         raise SystemExit(f"error: {e}") from None
-    except KeyboardInterrupt:
-        print(f"interrupted; {len(finished_episodes(folder))} of {cfg.collect.n_demos} demonstrations of "
+    except KeyboardInterrupt as e:  # Ctrl-C, or SIGTERM (Terminated)
+        how = "terminated (SIGTERM)" if isinstance(e, Terminated) else "interrupted"
+        print(f"{how}; {len(finished_episodes(folder))} of {cfg.collect.n_demos} demonstrations of "
               f"{cfg.task.name} are kept in {folder}; run the same command again to resume", file=sys.stderr)
-        raise SystemExit(130) from None
+        raise SystemExit(getattr(e, "exit_code", 130)) from None
 
 
 def cli() -> None:
     """`python -m ssm_imitation.collect` and the console script `ssm-imitation-collect`: Hydra's flags
-    anywhere on the line."""
+    anywhere on the line; SIGTERM stops it as Ctrl-C does."""
+    interrupt_on_sigterm()
     sys.argv[1:] = hydra_argv(sys.argv[1:])
     try:
         main()
-    except KeyboardInterrupt:  # before the collection started (imports, config composition)
-        raise SystemExit(130) from None
+    except KeyboardInterrupt as e:  # before the collection started (imports, config composition)
+        raise SystemExit(getattr(e, "exit_code", 130)) from None
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ from interrupt import interruptible_popen
 from synthetic_demos import write_synthetic_demos
 
 from ssm_imitation.__main__ import run
-from ssm_imitation.config import compose
+from ssm_imitation.config import ConfigError, compose
 from ssm_imitation.config_schema import InvalidConfig, config_problems
 
 LENGTHS = [30, 34, 38, 30, 42, 36, 31, 40]  # model steps per synthetic demo
@@ -171,3 +171,123 @@ def test_joblib_multirun_runs_two_jobs(data_root, tmp_path):
     rmse = [json.loads((j / "metrics.json").read_text())["offline"]["rmse"] for j in jobs]
     assert "| lstm (w20), train.lr=0.001 |" in text and "| lstm (w20), train.lr=0.002 |" in text  # one row each
     assert all(f"{r['mean']:.3f} ± {r['std']:.3f}" in text for r in rmse)
+
+
+def _cli(monkeypatch, *args: str) -> int | None:
+    """The app's command line in this process (`cli`, Hydra included); its exit code (None: done).
+    SIGTERM's handler is put back afterwards (cli installs its own)."""
+    from ssm_imitation.__main__ import cli
+
+    before = signal.getsignal(signal.SIGTERM)
+    monkeypatch.setattr(sys, "argv", ["ssm_imitation", *args])
+    try:
+        cli()
+    except SystemExit as e:
+        return e.code
+    finally:
+        signal.signal(signal.SIGTERM, before)
+    return None
+
+
+def test_a_diverging_training_ends_the_run_in_one_line_and_marks_it_failed(data_root, tmp_path, monkeypatch, capsys):
+    run_dir = tmp_path / "run"
+    code = _cli(monkeypatch, "+model=lstm", f"data.root={data_root}", *TINY, "train.lr=1e12", f"hydra.run.dir={run_dir}")
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if "it/s" not in line and line.strip()]  # but the progress bar
+    assert code == 2 and len(lines) == 1 and lines[0].startswith("error: training diverged at epoch 1"), err
+    recorded = json.loads((run_dir / "metrics.json").read_text())["run"]
+    assert recorded["status"] == "failed" and recorded["error"] == lines[0].removeprefix("error: ")
+    assert "train" not in json.loads((run_dir / "metrics.json").read_text())  # nothing trained is recorded
+
+
+def test_sigterm_stops_the_app_as_ctrl_c_does(data_root, tmp_path, monkeypatch, capsys):
+    """SIGTERM mid-training: finished epochs kept, one line, exit code 143, the run not marked failed."""
+    import ssm_imitation.train.trainer as trainer
+
+    real, calls = trainer._train_epoch, []
+
+    def epoch(*args):
+        calls.append(1)
+        if len(calls) == 3:
+            os.kill(os.getpid(), signal.SIGTERM)  # as `kill PID` would, while the app trains
+        return real(*args)
+
+    def unhandled(signum, frame):
+        raise AssertionError("the app does not handle SIGTERM")
+
+    monkeypatch.setattr(trainer, "_train_epoch", epoch)
+    signal.signal(signal.SIGTERM, unhandled)  # what the app replaces (the default would end pytest)
+    run_dir = tmp_path / "run"
+    try:
+        code = _cli(monkeypatch, "+model=lstm", f"data.root={data_root}", *TINY, "train.epochs=100",
+                    "train.checkpoint_every=1", f"hydra.run.dir={run_dir}")
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    lines = capsys.readouterr().err.splitlines()
+    assert code == 143 and lines[-1] == f"terminated (SIGTERM); resume with hydra.run.dir={run_dir}", lines
+    assert "Traceback" not in "\n".join(lines) and (run_dir / "model.safetensors").is_file()  # epochs 1-2 kept
+    assert "status" not in json.loads((run_dir / "metrics.json").read_text())["run"]  # interrupted, not failed
+
+
+HOLDER = """
+import fcntl, sys, time
+f = open(sys.argv[1], "a+")
+fcntl.flock(f, fcntl.LOCK_EX)
+f.truncate(0)
+f.write("4242")
+f.flush()
+print("held", flush=True)
+time.sleep(60)
+"""
+
+
+def test_a_second_app_on_the_same_run_folder_is_refused(data_root, tmp_path, monkeypatch, capsys):
+    """Another process holds the run folder (as a running app does): refused in one line (exit
+    code 2), nothing written there; the lock is free again once that process is gone."""
+    from ssm_imitation.__main__ import RUN_LOCK, _holding
+
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(run_dir / RUN_LOCK)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline() == "held\n"
+        code = _cli(monkeypatch, "+model=lstm", f"data.root={data_root}", *TINY, f"hydra.run.dir={run_dir}")
+        lines = capsys.readouterr().err.splitlines()
+        assert code == 2 and lines == [f"error: {run_dir} is in use by another run of the app (process 4242); wait "
+                                       "for it to end, or use another run folder"], lines
+        assert sorted(p.name for p in run_dir.iterdir() if p.suffix != ".log") == [RUN_LOCK]  # no record
+        with pytest.raises(ConfigError, match=r"is in use by another run of the app \(process 4242\)"):
+            _holding(run_dir)  # also where the other took it after the early check
+    finally:
+        holder.kill()
+        holder.wait()
+    with _holding(run_dir):  # released with its process
+        pass
+
+
+@pytest.mark.slow
+def test_two_app_processes_on_one_folder_and_sigterm(data_root, tmp_path):
+    """The issue's case with real processes: a second main job into a running one's folder is refused
+    (the first logs each epoch once), and SIGTERM stops the first with one line and exit code 143."""
+    run_dir = tmp_path / "run"
+    args = [sys.executable, "-m", "ssm_imitation", "+model=lstm", f"data.root={data_root}", *TINY, "logger=csv",
+            "train.epochs=100000", "train.checkpoint_every=1", f"hydra.run.dir={run_dir}"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    first = subprocess.Popen(args, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        deadline = time.monotonic() + 120
+        while not (run_dir / "train_state.pt").is_file() and time.monotonic() < deadline and first.poll() is None:
+            time.sleep(0.2)
+        second = subprocess.run(args, cwd=tmp_path, capture_output=True, text=True, timeout=120, env=env)
+        lines = second.stderr.splitlines()
+        assert second.returncode == 2 and len(lines) == 1 and "is in use by another run of the app" in lines[0], lines
+        first.send_signal(signal.SIGTERM)
+        _, err = first.communicate(timeout=60)
+    finally:
+        first.kill()
+    assert first.returncode == 143 and err.splitlines()[-1] == f"terminated (SIGTERM); resume with hydra.run.dir={run_dir}"
+    losses = [p for p in (run_dir / "logs").rglob("*loss*.csv")]
+    assert losses
+    for p in losses:
+        steps = [line.split(",")[0] for line in p.read_text().splitlines() if line.strip()]
+        assert len(steps) == len(set(steps)), p  # each epoch logged once

@@ -98,6 +98,14 @@ def test_arguments_outside_the_encoders_schema_are_refused(tmp_path, weights, co
         load_policy(tmp_path)
 
 
+def test_a_checkpoint_naming_an_absurd_size_is_refused_before_anything_is_built(tmp_path, weights, config):
+    """A checkpoint whose config says d_model=10**6 (its tensors small): refused by the schema's
+    upper bound, never a MemoryError building the model."""
+    save_checkpoint(tmp_path / MODEL_FILE, weights, {**config, "model": {**config["model"], "d_model": 10**6}}, {})
+    with pytest.raises(CheckpointError, match=r"model\.d_model=1000000: must be an integer >= 1 and <= 4096"):
+        load_policy(tmp_path)
+
+
 def test_serve_refuses_a_foreign_checkpoint_in_one_line(tmp_path, victim, weights, config):
     save_checkpoint(tmp_path / MODEL_FILE, weights, {**config, "model": hostile_models(tmp_path, victim)["copyfile"]}, {})
     out = subprocess.run([sys.executable, "-m", "ssm_imitation.serve", str(tmp_path), "--insecure"],

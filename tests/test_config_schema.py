@@ -72,7 +72,7 @@ def test_each_bad_value_is_one_line_naming_key_value_and_what_is_allowed(pair, k
 
 def test_the_messages_say_what_is_allowed():
     one = lambda *o: config_problems(compose(["+model=mamba", *o]), {"model": "mamba"})  # noqa: E731
-    assert one("window.length=0") == ["window.length=0: must be null or an integer >= 1"]
+    assert one("window.length=0") == ["window.length=0: must be null or an integer >= 1 and <= 300000"]
     assert one("train.lr=abc") == ["train.lr='abc': must be a number > 0"]
     assert one("model.dropout=1.5") == ["model.dropout=1.5: must be a number >= 0 and < 1"]
     assert one("collect.n_train=30") == ["collect.n_train=30: must be at most collect.n_demos (24)"]
@@ -82,12 +82,68 @@ def test_the_messages_say_what_is_allowed():
     assert describe(Train.model_fields["grad_clip"]) == "null or a number > 0"
 
 
+TOO_LARGE = [
+    ("+model=lstm model.hidden=1000000", "model.hidden=1000000: must be an integer >= 1 and <= 4096"),
+    ("collect.n_demos=1000000000", "collect.n_demos=1000000000: must be an integer >= 1 and <= 10000"),
+    ("model.d_state=100000", "model.d_state=100000: must be an integer >= 1 and <= 1024"),
+    ("+model=transformer model.n_layers=1000", "model.n_layers=1000: must be an integer >= 1 and <= 64"),
+    ("train.batch_size=100000", "train.batch_size=100000: must be an integer >= 1 and <= 10000"),
+    ("task.max_duration=100000", "task.max_duration=100000: must be a number > 0 and <= 600"),
+    ("collect.settle_s=1e9", "collect.settle_s=1000000000.0: must be a number >= 0 and <= 60"),
+    ("evaluate.trials=1000000", "evaluate.trials=1000000: must be an integer >= 1 and <= 10000"),
+]
+
+
+@pytest.mark.parametrize("override,line", TOO_LARGE, ids=[o for o, _ in TOO_LARGE])
+def test_every_size_has_an_upper_bound(override, line):
+    overrides = override.split()
+    assert config_problems(compose(bad_configs.overrides(tuple(overrides))), choices_of(overrides)) == [line]
+
+
+def _int_bounds(annotation, meta=()):
+    """The metadata of every integer an annotation allows (through Annotated and unions)."""
+    from typing import Annotated, Union, get_args, get_origin
+    import types
+
+    if annotation is int:
+        yield meta
+    elif get_origin(annotation) is Annotated:
+        base, *extra = get_args(annotation)
+        yield from _int_bounds(base, (*meta, *extra))
+    elif get_origin(annotation) in (Union, types.UnionType):
+        for a in get_args(annotation):
+            yield from _int_bounds(a)
+
+
+def test_every_integer_size_in_the_schema_has_an_upper_bound():
+    """No integer field of a group or an encoder is left without an upper bound, but seeds and
+    indexes (no sizes: they allocate nothing)."""
+    from ssm_imitation.config_schema.check import _limits
+
+    not_sizes = {"seed", "job", "encoder_counts"}
+    schemas = [s for spec in [*GROUPS.values(), *ENCODERS.values()]
+               for s in (spec.options.values() if hasattr(spec, "options") else [spec])]
+    seen, open_ended = set(), []
+    while schemas:
+        schema = schemas.pop()
+        if schema in seen:
+            continue
+        seen.add(schema)
+        for name, field in schema.model_fields.items():
+            schemas += [a for a in getattr(field.annotation, "__args__", (field.annotation,))
+                        if isinstance(a, type) and hasattr(a, "model_fields")]
+            for meta in _int_bounds(field.annotation, tuple(field.metadata)):
+                if name not in not_sizes and "le" not in _limits(meta):
+                    open_ended.append(f"{schema.__name__}.{name}")
+    assert len(seen) > 20 and not open_ended, open_ended
+
+
 def test_several_problems_are_one_line_each_and_derived_keys_are_not_repeated():
     cfg = compose(["+model=transformer", "task.control_period=0", "train.lr=-1", "evaluate.trials=0"])
     # task.max_steps and model.max_len are interpolated from task.control_period: not reported again
     assert config_problems(cfg, {"model": "transformer"}) == [
         "task.control_period=0: must be a number >= 0.002", "train.lr=-1: must be a number > 0",
-        "evaluate.trials=0: must be an integer >= 1"]
+        "evaluate.trials=0: must be an integer >= 1 and <= 10000"]
     # a_init is interpolated into model.a_init: one line for both
     assert config_problems(compose(["+model=mamba", "a_init.init=exp"]), {"model": "mamba"}) == [
         "a_init.init='exp': must be one of 'constant', 's4d_real', 'geometric'"]
@@ -111,7 +167,7 @@ def test_validate_config_returns_plain_resolved_data_or_raises():
     assert data["model"]["a_init"] == data["a_init"] and isinstance(data["model"]["a_init"], dict)
     with pytest.raises(InvalidConfig) as e:
         validate_config(compose(["+model=mamba", "seed=-1", "train.epochs=0"]), {"model": "mamba"})
-    assert e.value.problems == ["train.epochs=0: must be an integer >= 1", "seed=-1: must be an integer >= 0"]
+    assert e.value.problems == ["train.epochs=0: must be an integer >= 1 and <= 1000000", "seed=-1: must be an integer >= 0"]
 
 
 def _app(module: str, *args, tmp_path: Path, timeout: float = 120):
@@ -133,7 +189,7 @@ def test_the_app_stops_with_one_line_and_exit_code_2_before_any_stage(pair, tmp_
 
 def test_collection_checks_the_config_first(tmp_path):
     out = _app("ssm_imitation.collect", "collect.n_demos=0", tmp_path=tmp_path)
-    assert out.returncode == 2 and out.stderr.splitlines() == ["error: collect.n_demos=0: must be an integer >= 1"]
+    assert out.returncode == 2 and out.stderr.splitlines() == ["error: collect.n_demos=0: must be an integer >= 1 and <= 10000"]
     assert not (tmp_path / "demos").exists()
 
 

@@ -78,6 +78,15 @@ BAD_PAIRS: list[tuple[tuple[str, ...], str]] = [
     (("evaluate.link=udp", "evaluate.link_address=127.0.0.1:5555"), "evaluate.link_address"),
     (("evaluate.link=udp", "evaluate.batch=4"), "evaluate.batch"),
     (("evaluate.link_address=127.0.0.1:5555",), "evaluate.link_address"),
+    # upper bounds of sizes and durations
+    (("+model=lstm", "model.hidden=1000000"), "model.hidden"),
+    (("collect.n_demos=1000000000",), "collect.n_demos"),
+    (("model.d_model=5000",), "model.d_model"),
+    (("model.d_state=100000",), "model.d_state"),
+    (("train.batch_size=100000",), "train.batch_size"),
+    (("train.epochs=10000000",), "train.epochs"),
+    (("evaluate.trials=1000000",), "evaluate.trials"),
+    (("task.max_duration=100000",), "task.max_duration"),
 ]
 
 

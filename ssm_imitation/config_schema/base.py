@@ -88,8 +88,28 @@ def unique(v: list) -> list:
     return v
 
 
-Count = Annotated[int, Field(ge=1)]  # an integer >= 1
-Index = Annotated[int, Field(ge=0)]  # an integer >= 0
+def Size(most: int):  # noqa: N802 (a type)
+    """An integer in [1, `most`]: a count, width, length or number of steps. Every size has a
+    generous but finite upper bound, so an absurd one is a config error, never a MemoryError."""
+    return Annotated[int, Field(ge=1, le=most)]
+
+
+def UpTo(most: int):  # noqa: N802 (a type)
+    """An integer in [0, `most`] (a count that may be zero)."""
+    return Annotated[int, Field(ge=0, le=most)]
+
+
+def Seconds(most: float, *, zero: bool = False):  # noqa: N802 (a type)
+    """A duration (s) > 0 (>= 0 with `zero`) and at most `most`."""
+    return Annotated[float, Field(ge=0, le=most) if zero else Field(gt=0, le=most)]
+
+
+def interval(item):
+    """The type of [low, high] with low <= high, each of type `item`."""
+    return Annotated[list[item], Field(min_length=2, max_length=2), AfterValidator(ordered)]
+
+
+Index = Annotated[int, Field(ge=0)]  # an integer >= 0 (a seed, an index)
 Positive = Annotated[float, Field(gt=0)]
 NonNegative = Annotated[float, Field(ge=0)]
 Fraction = Annotated[float, Field(ge=0, lt=1)]  # dropout, timing variation (share)
@@ -97,8 +117,8 @@ OpenUnit = Annotated[float, Field(gt=0, lt=1)]
 Period = Annotated[float, Field(ge=SIM_DT_S)]  # s, at least one simulation step
 XY = Annotated[list[float], Field(min_length=2, max_length=2)]  # m, on the table top, robot base frame
 Axes = Annotated[list[NonNegative], Field(min_length=N_AXES, max_length=N_AXES)]  # one per axis 1-7 + gripper
-Interval = Annotated[list[NonNegative], Field(min_length=2, max_length=2), AfterValidator(ordered)]  # [lo, hi]
-PositiveInterval = Annotated[list[Positive], Field(min_length=2, max_length=2), AfterValidator(ordered)]
+Interval = interval(NonNegative)  # [lo, hi]
+PositiveInterval = interval(Positive)
 HalfRange = Annotated[list[NonNegative], Field(min_length=2, max_length=2)]  # [x, y] half-widths
 Name = Annotated[str, Field(min_length=1)]
 

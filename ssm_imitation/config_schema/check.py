@@ -189,7 +189,8 @@ def describe(field: FieldInfo | Any, meta: tuple = ()) -> str:
     words = {bool: "true or false", int: "an integer", float: "a number", str: "a string"}.get(tp, getattr(tp, "__name__", str(tp)))
     if tp is str and limits.pop("min_length", None):
         words = "a non-empty string"
-    bounds = [f"{op} {limits[k]:g}" for k, op in (("ge", ">="), ("gt", ">"), ("le", "<="), ("lt", "<")) if k in limits]
+    bounds = [f"{op} {limits[k] if isinstance(limits[k], int) else format(limits[k], 'g')}"
+              for k, op in (("ge", ">="), ("gt", ">"), ("le", "<="), ("lt", "<")) if k in limits]
     return " ".join([words, " and ".join(bounds)]) if bounds else words
 
 

@@ -6,6 +6,12 @@
 - a new encoder: its argument class and one entry in `ENCODERS`, which is also the checkpoint
   loader's allow-list of the classes it builds;
 - a rule between groups: a function decorated with `@rule(<groups it reads>)` yielding `Problem`s.
+
+Every size (widths, layers, state sizes, steps, demos, trials, epochs, batch sizes, processes) and
+every duration a run waits through has an upper bound (the MAX_* below): generous, far above any
+shipped config, but finite, so that `model.hidden=1000000` or `collect.n_demos=1000000000` is a
+one-line config error before anything is written, and a checkpoint naming such a size is refused
+by the loader (it checks its model with the same schema).
 """
 
 from __future__ import annotations
@@ -16,7 +22,6 @@ from pydantic import AfterValidator, Field, model_validator
 
 from ssm_imitation.config_schema.base import (
     Axes,
-    Count,
     Dispatch,
     Fraction,
     Group,
@@ -31,8 +36,12 @@ from ssm_imitation.config_schema.base import (
     PositiveInterval,
     Problem,
     RuleError,
+    Seconds,
+    Size,
+    UpTo,
     XY,
     default_choice,
+    interval,
     rule,
     show,
     unique,
@@ -41,6 +50,25 @@ from ssm_imitation.keys import ACTION_SIGNALS, N_AXES, SIGNALS
 
 STAGES = ("collect", "train", "evaluate_offline", "evaluate_online", "report")  # the app's stages, in order
 CAMERAS = ("frontview", "agentview", "sideview", "birdview", "robot0_robotview", "robot0_eye_in_hand")
+
+# Upper bounds (see the module docstring).
+MAX_WIDTH = 4096  # units of a layer: d_model, hidden, dt_rank, obs_dim, act_dim
+MAX_FF = 16384  # the Transformer's feed-forward width
+MAX_STATE = 1024  # Mamba's d_state
+MAX_LAYERS = 64  # n_blocks, num_layers, n_layers
+MAX_HEADS = 256
+MAX_KERNEL = 64  # Mamba's d_conv (steps)
+MAX_EXPAND = 16
+MAX_DURATION_S = 600.0  # s, an episode (task.max_duration)
+MAX_STEPS = 300_000  # model steps: MAX_DURATION_S at the 2 ms simulation step (windows, horizons, contexts)
+MAX_DEMOS = 10_000  # demonstrations of a set, of a batch
+MAX_TRIALS = 10_000
+MAX_EPOCHS = 1_000_000
+MAX_PROCESSES = 256  # processes, threads, envs side by side
+MAX_TRIES = 1_000  # attempts, retries, misses, cycles
+MAX_WAIT_S = 60.0  # s, the waits of a demonstration (settling, pauses, pushes), a low-pass time constant
+MAX_JOBS = 10_000  # runs of a study
+MAX_FPS = 1_000
 
 
 class NoScene(Group):
@@ -77,11 +105,11 @@ class Task(Group):
     name: Name
     env_name: Name
     control_period: Period  # s, model period of the demonstrations and of training
-    max_duration: Positive  # s, episode limit
-    max_steps: Count  # episode limit in model steps (interpolated)
+    max_duration: Seconds(MAX_DURATION_S)  # s, episode limit
+    max_steps: Size(MAX_STEPS)  # episode limit in model steps (interpolated)
     scene: NoScene  # this task's section of the scene group
     trajectory_reference: bool  # closed loop: compare with the nearest test demonstration
-    stop_after_cycles: Count | None  # closed loop: up-down cycles, then still; null = no check
+    stop_after_cycles: Size(MAX_TRIES) | None  # closed loop: up-down cycles, then still; null = no check
 
     @model_validator(mode="after")
     def _period_fits(self):
@@ -109,7 +137,7 @@ class CaseLoadingTask(ObjectTask):
 
 class Window(Group):
     name: Name
-    length: Count | None  # model steps; null = whole episodes
+    length: Size(MAX_STEPS) | None  # model steps; null = whole episodes
 
 
 class AInit(Group):
@@ -152,7 +180,7 @@ class Data(Group):
 class Perturbation(Group):
     rate_hz: NonNegative  # pushes per second of free-space motion; 0 = off
     torque_nm: Axes  # N*m, peak push per axis
-    duration_s: Positive
+    duration_s: Seconds(MAX_WAIT_S)
     target: Literal["hand", "follower"] = "hand"  # the operator's hand (the leader) or the follower arm
 
 
@@ -163,16 +191,16 @@ class Variation(Group):
     path_bow_m: NonNegative
     path_scale: NonNegative
     pause_prob: Annotated[float, Field(ge=0, le=1)]
-    pause_s: Interval  # s
+    pause_s: interval(Seconds(MAX_WAIT_S, zero=True))  # s
     perturbation: Perturbation
 
 
 class Contact(Group):
     deviation_m: Positive
-    dwell_s: NonNegative
+    dwell_s: Seconds(MAX_WAIT_S, zero=True)
     backoff_m: NonNegative
-    backoff_s: Positive
-    max_retries: Index
+    backoff_s: Seconds(MAX_WAIT_S)
+    max_retries: UpTo(MAX_TRIES)
     realign_noise_m: NonNegative
 
 
@@ -191,13 +219,13 @@ class Operator(Group):
 
 
 class Collect(Group):
-    n_demos: Count
-    n_train: Index
+    n_demos: Size(MAX_DEMOS)
+    n_train: UpTo(MAX_DEMOS)
     obs_signals: Annotated[list[Literal[SIGNALS]], Field(min_length=1), AfterValidator(unique)]
-    max_attempts: Count
-    settle_s: NonNegative
+    max_attempts: Size(MAX_TRIES)
+    settle_s: Seconds(MAX_WAIT_S, zero=True)
     pictures: bool
-    workers: Count  # processes collecting at once
+    workers: Size(MAX_PROCESSES)  # processes collecting at once
     operator: Operator
 
     @model_validator(mode="after")
@@ -218,15 +246,15 @@ class Robust(Group):
 
 
 class Train(Group):
-    epochs: Count
-    batch_size: Count  # demos per batch
+    epochs: Size(MAX_EPOCHS)
+    batch_size: Size(MAX_DEMOS)  # demos per batch
     lr: Positive
     weight_decay: NonNegative
     grad_clip: Positive | None  # max gradient norm; null = off
-    horizon: Count  # model steps ahead
+    horizon: Size(MAX_STEPS)  # model steps ahead
     val_fraction: OpenUnit
-    checkpoint_every: Count  # epochs
-    num_threads: Count | None  # null = torch's default
+    checkpoint_every: Size(MAX_EPOCHS)  # epochs
+    num_threads: Size(MAX_PROCESSES) | None  # null = torch's default
     seed: Index | None  # a training replicate's seed; null = the root seed
     device: Literal["cpu", "cuda", "auto"] = "cpu"  # where training runs; auto = cuda when there is one
     robust: Robust
@@ -241,20 +269,20 @@ def host_port(v: str) -> str:
 
 
 class Evaluate(Group):
-    trials: Count
+    trials: Size(MAX_TRIALS)
     split: Literal["test", "validation"]  # trial seed stream
     control_period: Period | None  # s; null = the task's
-    lpf_tau: Positive | None  # s; null = off
-    batch: Count
+    lpf_tau: Seconds(MAX_WAIT_S) | None  # s; null = off
+    batch: Size(MAX_PROCESSES)
     hf_cutoff_hz: Positive
-    stability_every: Count | None  # demo steps between the loop-gain probes; null = no probes
+    stability_every: Size(MAX_STEPS) | None  # demo steps between the loop-gain probes; null = no probes
     video: bool
     video_camera: Literal[CAMERAS]
     link: Literal["inprocess", "udp"]  # where the policy runs: in this process, or behind the UDP link
     link_address: Annotated[str, AfterValidator(host_port)] | None  # "host:port" of a running server; null = serve in a thread
     link_key_file: Name | None  # the link's key file; null with a thread server = a fresh key in memory
     link_deadline: Annotated[float, Field(gt=0, le=1)]  # share of the control period a reply may take
-    link_max_misses: Count  # consecutive late replies that stop a trial (failure kind link_lost)
+    link_max_misses: Size(MAX_TRIES)  # consecutive late replies that stop a trial (failure kind link_lost)
 
 
 class Run(Group):
@@ -268,43 +296,43 @@ class Run(Group):
 
 
 class EncoderArgs(Group):
-    obs_dim: Count
-    act_dim: Count
+    obs_dim: Size(MAX_WIDTH)
+    act_dim: Size(MAX_WIDTH)
 
 
 class MambaArgs(EncoderArgs):
-    d_model: Count
-    n_blocks: Count
-    d_state: Count
-    d_conv: Count
-    expand: Count
+    d_model: Size(MAX_WIDTH)
+    n_blocks: Size(MAX_LAYERS)
+    d_state: Size(MAX_STATE)
+    d_conv: Size(MAX_KERNEL)
+    expand: Size(MAX_EXPAND)
     gmlp: bool
     dropout: Fraction
-    dt_rank: Count | Literal["auto"]
+    dt_rank: Size(MAX_WIDTH) | Literal["auto"]
     a_init: AInit | None
     scan: Literal["auto", "numba", "torch"] = "auto"  # sequence-mode scan; auto = numba on the CPU, torch elsewhere
     skips: bool = True  # the blocks' residual and D skip; +model.skips=false is a diagnostic without them
 
 
 class LSTMArgs(EncoderArgs):
-    hidden: Count
-    num_layers: Count
+    hidden: Size(MAX_WIDTH)
+    num_layers: Size(MAX_LAYERS)
     dropout: Fraction
 
 
 class ReplayArgs(EncoderArgs):
     mode: Literal["demo", "mean"]  # one training demonstration, or their time-normalised mean
-    max_len: Count  # trajectory capacity (steps)
+    max_len: Size(MAX_STEPS)  # trajectory capacity (steps)
 
 
 class TransformerArgs(EncoderArgs):
-    d_model: Count
-    n_heads: Count
-    n_layers: Count
-    d_ff: Count
+    d_model: Size(MAX_WIDTH)
+    n_heads: Size(MAX_HEADS)
+    n_layers: Size(MAX_LAYERS)
+    d_ff: Size(MAX_FF)
     dropout: Fraction
-    context: Count | None  # steps; null = the episode (max_len)
-    max_len: Count | None
+    context: Size(MAX_STEPS) | None  # steps; null = the episode (max_len)
+    max_len: Size(MAX_STEPS) | None
 
     @model_validator(mode="after")
     def _shapes(self):
@@ -329,7 +357,7 @@ class CSVLoggerArgs(Group):
 
     log_dir: Name | None = None  # folder; null = <run>/logs
     video_format: Literal["pt", "memmap", "mp4"] = "pt"
-    video_fps: Count = 10
+    video_fps: Size(MAX_FPS) = 10
 
 
 class TensorboardLoggerArgs(Group):
@@ -344,14 +372,14 @@ class WandbLoggerArgs(Group):
     save_dir: Name | None = None  # folder; null = <run>/logs
     project: Name = "ssm_imitation"
     offline: bool = False
-    video_fps: Count = 10
+    video_fps: Size(MAX_FPS) = 10
 
 
 class MLFlowLoggerArgs(Group):
     """conf/logger/mlflow.yaml: TorchRL's MLFlowLogger."""
 
     tracking_uri: Name | None = None  # null = a file store in <run>/logs/mlruns
-    video_fps: Count = 10
+    video_fps: Size(MAX_FPS) = 10
 
 
 # `_target_` -> its arguments: the TorchRL loggers the `logger` group may build.
@@ -377,7 +405,7 @@ class Study(Group):
     name: Name  # its sweep folder's name
     job: Index | None  # the job this Hydra job runs; null: none (set by the sweep)
     only: list[Name] | None  # the blocks to run; null = all
-    jobs: Count  # how many jobs the sweeper runs (study.job=range(0, jobs)), = the blocks' runs
+    jobs: Size(MAX_JOBS)  # how many jobs the sweeper runs (study.job=range(0, jobs)), = the blocks' runs
     blocks: Annotated[dict[str, StudyBlock], Field(min_length=1)]
 
 
@@ -385,7 +413,7 @@ class SweepScale(Group):
     """What a study's size depends on (conf/scale/*.yaml)."""
 
     seeds: Annotated[list[Index], Field(min_length=1), AfterValidator(unique)]  # training seeds
-    gmlp_n_train: Count  # training demos of the gated-MLP analysis
+    gmlp_n_train: Size(MAX_DEMOS)  # training demos of the gated-MLP analysis
 
 
 GROUPS: dict[str, type[Group] | Dispatch] = {

@@ -49,3 +49,19 @@ def hold_lock(path: str | os.PathLike, *, wait: bool) -> IO[str]:
         f.close()
         raise
     return f
+
+
+def lock_holder(path: str | os.PathLike) -> str | None:
+    """The pid (as written) of the process holding the lock at `path`, or None when it is free or
+    there is no lock file; creates and changes nothing (a check before the work of taking it)."""
+    try:
+        f = open(path)
+    except FileNotFoundError:
+        return None
+    with f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return f.read().strip() or "?"
+        fcntl.flock(f, fcntl.LOCK_UN)
+    return None
