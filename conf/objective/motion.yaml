@@ -5,7 +5,8 @@
 #                    follower torques), normalised by that difference's statistics; the command adds it back
 #   chunk            periods predicted at once (ACT's action chunk; 1 = the next one only), executed through
 #                    temporal ensembling: each period's command is the weighted mean of every chunk's prediction
-#   ensemble_decay   the ensembling weight exp(-m i) of the i-th oldest prediction (m >= 0; 0 = the plain mean)
+#   ensemble_decay   the ensembling weight exp(-m i) of the i-th oldest prediction (0 = the plain mean; m > 0
+#                    trusts the oldest predictions more, m < 0 the newest)
 #   rollout          periods of its own commands the loss sees through the closed loop (1 = teacher forcing)
 #   keyframe_weight  extra loss weight of the steps where the leader's motion changes (0 = off)
 # This preset: motion targets, the next period, teacher-forced.

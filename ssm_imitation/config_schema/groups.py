@@ -276,7 +276,7 @@ class Objective(Group):
     name: Name
     target: Literal["absolute", "motion"]  # the leader's signals, or their motion relative to the follower
     chunk: Size(MAX_CHUNK)  # periods predicted at once (executed through temporal ensembling)
-    ensemble_decay: NonNegative  # ensembling weight exp(-m i) of the i-th oldest prediction
+    ensemble_decay: float  # ensembling weight exp(-m i) of the i-th oldest prediction (m < 0: the newest count more)
     rollout: Size(MAX_ROLLOUT)  # periods of its own commands the loss sees through the closed loop; 1 = teacher forcing
     keyframe_weight: NonNegative = 0.0  # extra loss weight where the leader's motion changes; 0 = off
 
@@ -312,7 +312,7 @@ class EncoderArgs(Group):
     obs_dim: Size(MAX_WIDTH)
     act_dim: Size(MAX_WIDTH)
     chunk: Size(MAX_CHUNK) = 1  # periods predicted per step (objective.chunk)
-    ensemble_decay: NonNegative = 0.0  # temporal ensembling weight of the executed command (objective.ensemble_decay)
+    ensemble_decay: float = 0.0  # temporal ensembling weight of the executed command (objective.ensemble_decay)
 
 
 class MambaArgs(EncoderArgs):
@@ -505,6 +505,16 @@ def _objective_needs_a_trained_encoder(c: dict, choices: dict):
             if o[key] != plain:
                 yield Problem(f"objective.{key}", o[key], f"must be {plain} for a blind replay (it learns nothing); "
                                                           "use objective=absolute")
+
+
+@rule("objective")
+def _ensemble_weights_finite(c: dict, choices: dict):
+    from ssm_imitation.models.base import MAX_ENSEMBLE_EXPONENT
+
+    o = c["objective"]
+    if not abs(o["ensemble_decay"]) * (o["chunk"] - 1) <= MAX_ENSEMBLE_EXPONENT:
+        yield Problem("objective.ensemble_decay", o["ensemble_decay"],
+                      f"|ensemble_decay| * (objective.chunk - 1) must be at most {MAX_ENSEMBLE_EXPONENT:g} (finite weights)")
 
 
 @rule("model", "collect", "objective")

@@ -79,30 +79,31 @@ def _phi(z, em1):
 
 
 @numba.njit(parallel=True, cache=True, fastmath=_FASTMATH)
-def _scan_fwd(x, delta, a, inv_a, bm, cm, h0, reset, d_skip, gate, gated, y, hs):
+def _scan_fwd(x, delta, a, inv_a, bm, cm, h0, reset, d_skip, gate, gated, y, hs, scratch):
     """Layout with d_inner last: x, delta [B,T,D]; a = A and inv_a = 1/A [N,D]; bm, cm [B,T,N];
     h0 [B,N,D]. With em1 = expm1(delta A), Bbar x = delta phi(z) B x = em1 / A * B * x. Fills hs
     [B,T,N,D] and y = (C . h + d_skip * x) * (gate [B,T,D] when `gated`). The batch rows in
-    parallel (`_scan_fwd_1`: one after another, for one thread)."""
+    parallel (`_scan_fwd_1`: one after another, for one thread). `scratch` [B, N + 1, D]: working
+    memory given by the caller, aligned as torch aligns (memory allocated in the kernel is not, and
+    the vectorised sums' order then changed from call to call)."""
     for b in numba.prange(x.shape[0]):
-        _fwd_row(b, x, delta, a, inv_a, bm, cm, h0, reset, d_skip, gate, gated, y, hs)
+        _fwd_row(b, x, delta, a, inv_a, bm, cm, h0, reset, d_skip, gate, gated, y, hs, scratch[b])
 
 
 @numba.njit(cache=True, fastmath=_FASTMATH)
-def _scan_fwd_1(x, delta, a, inv_a, bm, cm, h0, reset, d_skip, gate, gated, y, hs):
+def _scan_fwd_1(x, delta, a, inv_a, bm, cm, h0, reset, d_skip, gate, gated, y, hs, scratch):
     """`_scan_fwd` on one thread (the same numbers, half its compile time)."""
     for b in range(x.shape[0]):
-        _fwd_row(b, x, delta, a, inv_a, bm, cm, h0, reset, d_skip, gate, gated, y, hs)
+        _fwd_row(b, x, delta, a, inv_a, bm, cm, h0, reset, d_skip, gate, gated, y, hs, scratch[b])
 
 
 @numba.njit(inline="always", cache=True, fastmath=_FASTMATH)
-def _fwd_row(b, x, delta, a, inv_a, bm, cm, h0, reset, d_skip, gate, gated, y, hs):
-    """Batch row b of `_scan_fwd`."""
+def _fwd_row(b, x, delta, a, inv_a, bm, cm, h0, reset, d_skip, gate, gated, y, hs, scratch):
+    """Batch row b of `_scan_fwd`; scratch [N + 1, D]."""
     _, nt, nd = x.shape
     ns = inv_a.shape[0]
     zero, one = x.dtype.type(0.0), x.dtype.type(1.0)
-    h = np.empty((ns, nd), x.dtype)
-    yacc = np.empty(nd, x.dtype)
+    h, yacc = scratch[:ns], scratch[ns]
     for n in range(ns):
         for d in range(nd):
             h[n, d] = h0[b, n, d]
@@ -129,40 +130,43 @@ def _fwd_row(b, x, delta, a, inv_a, bm, cm, h0, reset, d_skip, gate, gated, y, h
 
 @numba.njit(parallel=True, cache=True, fastmath=_FASTMATH)
 def _scan_bwd(x, delta, a, inv_a, bm, cm, h0, reset, hs, dy, dhs, has_dhs, d_skip, gate, gated,
-              dx, ddelta, da_b, db, dc, dh0, dd_b, dgate):
+              dx, ddelta, da_b, db, dc, dh0, dd_b, dgate, scratch):
     """Reverse pass in the layout of `_scan_fwd`; with k = Bbar/B = em1/A:
     dk/ddelta = exp(z), dk/dA = delta^2 phi'(z), dAbar/ddelta = A exp(z), dAbar/dA = delta exp(z).
-    The batch rows in parallel (`_scan_bwd_1`: one after another, for one thread)."""
+    The batch rows in parallel (`_scan_bwd_1`: one after another, for one thread); `scratch`
+    [B, 2 N + 5, D] as `_scan_fwd`'s."""
     for b in numba.prange(x.shape[0]):
         _bwd_row(b, x, delta, a, inv_a, bm, cm, h0, reset, hs, dy, dhs, has_dhs, d_skip, gate, gated,
-                 dx, ddelta, da_b, db, dc, dh0, dd_b, dgate)
+                 dx, ddelta, da_b, db, dc, dh0, dd_b, dgate, scratch[b])
 
 
 @numba.njit(cache=True, fastmath=_FASTMATH)
 def _scan_bwd_1(x, delta, a, inv_a, bm, cm, h0, reset, hs, dy, dhs, has_dhs, d_skip, gate, gated,
-                dx, ddelta, da_b, db, dc, dh0, dd_b, dgate):
+                dx, ddelta, da_b, db, dc, dh0, dd_b, dgate, scratch):
     """`_scan_bwd` on one thread (the same numbers, half its compile time)."""
     for b in range(x.shape[0]):
         _bwd_row(b, x, delta, a, inv_a, bm, cm, h0, reset, hs, dy, dhs, has_dhs, d_skip, gate, gated,
-                 dx, ddelta, da_b, db, dc, dh0, dd_b, dgate)
+                 dx, ddelta, da_b, db, dc, dh0, dd_b, dgate, scratch[b])
 
 
 @numba.njit(inline="always", cache=True, fastmath=_FASTMATH)
 def _bwd_row(b, x, delta, a, inv_a, bm, cm, h0, reset, hs, dy, dhs, has_dhs, d_skip, gate, gated,
-             dx, ddelta, da_b, db, dc, dh0, dd_b, dgate):
-    """Batch row b of `_scan_bwd`."""
+             dx, ddelta, da_b, db, dc, dh0, dd_b, dgate, scratch):
+    """Batch row b of `_scan_bwd`; scratch [2 N + 5, D]."""
     _, nt, nd = x.shape
     ns = a.shape[0]
     f = x.dtype.type
     zero, one, small = f(0.0), f(1.0), f(_SMALL_D)
     c2, c3, c8, c30, c144, c840 = f(0.5), f(1.0 / 3.0), f(1.0 / 8.0), f(1.0 / 30.0), f(1.0 / 144.0), f(1.0 / 840.0)
-    g = np.zeros((ns, nd), x.dtype)  # dL/dh_t flowing back from step t + 1
-    da_acc = np.zeros((ns, nd), x.dtype)
-    dd_acc = np.zeros(nd, x.dtype)
-    gx = np.empty(nd, x.dtype)
-    gdt = np.empty(nd, x.dtype)
-    gy = np.empty(nd, x.dtype)  # dL/d(C . h + d_skip x)
-    ysc = np.empty(nd, x.dtype)  # C . h (for the gate's gradient)
+    g, da_acc = scratch[:ns], scratch[ns:2 * ns]  # dL/dh_t flowing back from step t + 1; dL/dA's sum
+    dd_acc, gx, gdt = scratch[2 * ns], scratch[2 * ns + 1], scratch[2 * ns + 2]
+    gy, ysc = scratch[2 * ns + 3], scratch[2 * ns + 4]  # dL/d(C . h + d_skip x); C . h (for the gate's gradient)
+    for n in range(ns):
+        for d in range(nd):
+            g[n, d] = zero
+            da_acc[n, d] = zero
+    for d in range(nd):
+        dd_acc[d] = zero
     for t in range(nt - 1, -1, -1):
         keep = zero if reset[b, t] else one
         prev = hs[b, t - 1] if t > 0 else h0[b]
@@ -229,11 +233,22 @@ def _np(t: torch.Tensor) -> np.ndarray:
     return t.detach().contiguous().numpy()
 
 
+_POOL_STARTED = []  # numba's thread pool has started in this process (and torch's thread count was kept)
+
+
 def _use_torch_threads() -> bool:
-    """numba's threads as torch's; True when that is more than one (the parallel kernels)."""
-    n = max(1, min(torch.get_num_threads(), numba.config.NUMBA_NUM_THREADS))
-    numba.set_num_threads(n)
-    return n > 1
+    """numba's threads as torch's; True when that is more than one (the parallel kernels).
+
+    numba starts its pool on first use, and with the OpenMP layer (torch's libgomp) that sets
+    OpenMP's thread count to numba's maximum: torch's count (`train.num_threads`) is set back."""
+    n = torch.get_num_threads()
+    if not _POOL_STARTED:
+        numba.get_num_threads()  # starts the pool
+        torch.set_num_threads(n)
+        _POOL_STARTED.append(True)
+    k = max(1, min(n, numba.config.NUMBA_NUM_THREADS))
+    numba.set_num_threads(k)
+    return k > 1
 
 
 class _SelectiveScan(torch.autograd.Function):
@@ -253,7 +268,7 @@ class _SelectiveScan(torch.autograd.Function):
         inv_a = 1.0 / a_c
         gate = torch.nn.functional.silu(z.detach()) if z is not None else x.new_zeros(1, 1, 1)
         scan(_np(x), delta.numpy(), a_c.numpy(), _np(inv_a), _np(bm), _np(cm), _np(h0), _np(reset), _np(d_skip),
-                  _np(gate), z is not None, y.numpy(), hs.numpy())
+             _np(gate), z is not None, y.numpy(), hs.numpy(), x.new_empty(nb, a.shape[0] + 1, nd).numpy())
         ctx.save_for_backward(x, dt, delta, a_c, inv_a, bm, cm, h0, reset, hs, d_skip, z, gate)
         ctx.softplus = softplus
         ctx.set_materialize_grads(False)
@@ -275,8 +290,9 @@ class _SelectiveScan(torch.autograd.Function):
         dd_b = x.new_empty(x.shape[0], x.shape[2])
         dgate = torch.empty_like(x) if gated else x.new_empty(1, 1, 1)
         scan(_np(x), _np(delta), _np(a), _np(inv_a), _np(bm), _np(cm), _np(h0), _np(reset), _np(hs), _np(dy),
-                  dhs_np, has_dhs, _np(d_skip), _np(gate), gated, dx.numpy(), ddelta.numpy(), da_b.numpy(), db.numpy(),
-                  dc.numpy(), dh0.numpy(), dd_b.numpy(), dgate.numpy())
+             dhs_np, has_dhs, _np(d_skip), _np(gate), gated, dx.numpy(), ddelta.numpy(), da_b.numpy(), db.numpy(),
+             dc.numpy(), dh0.numpy(), dd_b.numpy(), dgate.numpy(),
+             x.new_empty(x.shape[0], 2 * a.shape[0] + 5, x.shape[2]).numpy())
         if ctx.softplus:
             ddelta = torch.ops.aten.softplus_backward(ddelta, dt.detach(), 1.0, 20.0)
         dz = torch.ops.aten.silu_backward(dgate, z.detach()) if gated else None

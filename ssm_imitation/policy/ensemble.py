@@ -4,7 +4,7 @@ An encoder with `chunk` k > 1 predicts, at every control period t, the leader ov
 t, ..., t + k - 1 (`action_chunk` [k, 16], physical units). The command executed at period t is
 the weighted mean of every prediction made for it, by the chunks of steps t - k + 1, ..., t,
 with weights w_i = exp(-m i), i = 0 for the oldest prediction (ACT's convention; m =
-`ensemble_decay` >= 0, m = 0: the plain mean; a larger m trusts the oldest predictions more).
+`ensemble_decay`: 0 the plain mean, m > 0 trusts the oldest predictions more, m < 0 the newest).
 
 The state carried between periods (per batch element) is the running weighted mean of the
 earlier chunks' predictions for the next k - 1 periods (`recurrent_state_ensemble` [k - 1, 16])
@@ -22,6 +22,7 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import TensorDictPrimer
 
+from ssm_imitation.models.base import check_ensemble
 from ssm_imitation.keys import ACTION, ACTION_CHUNK, ENSEMBLE_COUNT, ENSEMBLE_STATE, IS_INIT, NEXT
 
 
@@ -57,8 +58,9 @@ class TemporalEnsemble(TensorDictModuleBase):
 
     def __init__(self, chunk: int, decay: float, size: int = 16):
         super().__init__()
-        if int(chunk) < 2 or not float(decay) >= 0:
-            raise ValueError(f"TemporalEnsemble needs chunk >= 2 and decay >= 0, got {chunk}, {decay}")
+        if int(chunk) < 2:
+            raise ValueError(f"TemporalEnsemble needs a chunk >= 2, got {chunk}")
+        check_ensemble(int(chunk), float(decay))
         self.chunk, self.decay, self.size = int(chunk), float(decay), int(size)
         self.w, self.cum = ensemble_weights(self.chunk, self.decay)
         self.in_keys = [ACTION_CHUNK, IS_INIT, ENSEMBLE_STATE, ENSEMBLE_COUNT]
