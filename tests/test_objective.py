@@ -135,6 +135,8 @@ def test_target_statistics_are_those_of_the_motion(tmp_path):
     assert torch.allclose(mean[16:], motion.mean(0)) and torch.allclose(std[16:], motion.std(0, unbiased=False))
     absolute = target_stats(eps, 1, 1, torch.zeros(16, 16))[1]
     assert (std[:7] < 0.5 * absolute[:7]).all()  # the motion is far smaller than the spread of the angles
+    angles_only = action_base("motion_angles", ["pos", "torque"])
+    assert torch.equal(angles_only[:8], base[:8]) and not angles_only[8:].any()  # the torques stay absolute
 
 
 def test_the_closed_loop_passes_feed_the_commands_back_and_the_gradient_runs_through_them():

@@ -2,7 +2,8 @@
 # same options for every encoder:
 #   target           absolute: the leader's angles and torques `train.horizon` periods ahead (the paper's);
 #                    motion: the leader relative to the follower now (leader - follower angles, leader +
-#                    follower torques), normalised by that difference's statistics; the command adds it back
+#                    follower torques), normalised by that difference's statistics; the command adds it back;
+#                    motion_angles: the angles so, the torques absolute
 #   chunk            periods predicted at once (ACT's action chunk; 1 = the next one only), executed through
 #                    temporal ensembling: each period's command is the weighted mean of every chunk's prediction
 #   ensemble_decay   the ensembling weight exp(-m i) of the i-th oldest prediction (0 = the plain mean; m > 0

@@ -1,6 +1,6 @@
 # @package _global_
 # Smoke-run scale (`scale=quick`): 5 demos (3 train, 2 test, so a std), 5 epochs, 1 closed-loop
-# trial, loop gains probed at a quarter of the steps. Everything still runs for real; about half a
+# trial, loop gains probed at a twentieth of the steps. Everything still runs for real; about half a
 # minute with cached demos.
 collect:
   n_demos: 5
@@ -9,7 +9,7 @@ train:
   epochs: 5
 evaluate:
   trials: 1
-  stability_every: 40  # loop-gain probes every 4 s of demo (a Transformer's probe takes ~2.5 s)
+  stability_every: 80  # loop-gain probes every 8 s of demo (a whole-episode Transformer's radius takes ~10 s)
 sweep_scale:
   seeds: [0]   # one training seed in the studies
   gmlp_n_train: 3  # training demos of the gated-MLP analysis (of the 5)

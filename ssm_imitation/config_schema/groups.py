@@ -274,7 +274,7 @@ class Objective(Group):
     """conf/objective/*.yaml: what the encoder predicts and on which loop (train/objective.py)."""
 
     name: Name
-    target: Literal["absolute", "motion"]  # the leader's signals, or their motion relative to the follower
+    target: Literal["absolute", "motion", "motion_angles"]  # the leader's signals, or relative to the follower's
     chunk: Size(MAX_CHUNK)  # periods predicted at once (executed through temporal ensembling)
     ensemble_decay: float  # ensembling weight exp(-m i) of the i-th oldest prediction (m < 0: the newest count more)
     rollout: Size(MAX_ROLLOUT)  # periods of its own commands the loss sees through the closed loop; 1 = teacher forcing
@@ -519,8 +519,8 @@ def _ensemble_weights_finite(c: dict, choices: dict):
 
 @rule("model", "collect", "objective")
 def _motion_needs_the_angles(c: dict, choices: dict):
-    if c["objective"]["target"] == "motion" and "pos" not in c["collect"]["obs_signals"]:
-        yield Problem("objective.target", "motion", "needs the follower angles in collect.obs_signals (pos)")
+    if c["objective"]["target"] != "absolute" and "pos" not in c["collect"]["obs_signals"]:
+        yield Problem("objective.target", c["objective"]["target"], "needs the follower angles in collect.obs_signals (pos)")
 
 
 @rule("window", "task")

@@ -73,21 +73,35 @@ def _flat_state(td, keys) -> tuple[list, np.ndarray]:
     return layout, np.concatenate(parts) if parts else np.zeros(0)
 
 
+RADIUS_POINTS = 8  # at most this many radius probes per demo, spread over its every-th steps (a
+                   # whole-episode Transformer's probe costs ~700 policy calls)
+
+
+def radius_steps(n_steps: int, every: int, points: int = RADIUS_POINTS) -> set[int]:
+    """The steps t > 0 of a demo of `n_steps` where the radius is probed: multiples of `every`, at
+    most `points` of them spread evenly."""
+    steps = list(range(every, n_steps, every))
+    if len(steps) > points:
+        steps = [steps[round(i * (len(steps) - 1) / (points - 1))] for i in range(points)]
+    return set(steps)
+
+
 def closed_loop_radius(policy, encoder, observations: np.ndarray, every: int = 10, eps: float = EPS,
                        state_eps: float = 1e-3) -> list[float]:
     """Spectral radius of the linearised closed loop x_{t+1} = F(x_t), x = (float state, observation),
-    at every `every`-th step of one demo's inputs [T, 16] (see the module docstring)."""
+    at the `radius_steps` of one demo's inputs [T, 16] (see the module docstring)."""
     keys = state_keys(policy)
     h_obs = eps * encoder.obs_std.double().numpy()
     state: dict = {}
     radii = []
+    probe = radius_steps(len(observations), every)
     with torch.no_grad():
         for t, o in enumerate(observations):
             base = TensorDict({OBSERVATION: torch.as_tensor(o[None], dtype=encoder.float_dtype),
                                IS_INIT: torch.full((1, 1), t == 0)}, [1])
             for k, v in state.items():
                 base[k] = v
-            if t % every == 0 and t > 0:
+            if t in probe:
                 radii.append(_radius_at(policy, encoder, base, keys, h_obs, state_eps))
             out = policy(base.clone())
             state = {k: out[NEXT, k].clone() for k in keys}
@@ -161,9 +175,10 @@ def _radius_at(policy, encoder, base, keys, h_obs, state_eps, dense_max: int = D
 
 
 def loop_gains(policy, encoder, episodes: list[np.ndarray], eps: float = EPS, every: int = 10) -> dict:
-    """The loop gains along `episodes` (test-demo inputs [T_i, 16]), probed at every `every`-th step:
-    the median channel gains of the angle and torque channels and the closed loop's spectral radius
-    (median, 90th percentile, share of probed steps above 1; the trace over the first demo)."""
+    """The loop gains along `episodes` (test-demo inputs [T_i, 16]): the median channel gains of the
+    angle and torque channels at every `every`-th step, and the closed loop's spectral radius at
+    `radius_steps` of them (median, 90th percentile, share of probed steps above 1; the trace over
+    the first demo)."""
     if encoder.obs_dim != 2 * N_AXES or encoder.act_dim != 2 * N_AXES:
         raise ValueError("the loop gains need the default observation [pos, torque] and action [pos, torque]")
     diag = np.array([np.diag(PLANT[:, None] * j) for obs in episodes
@@ -176,7 +191,8 @@ def loop_gains(policy, encoder, episodes: list[np.ndarray], eps: float = EPS, ev
             "angle_gain_median": med[:N_AXES].tolist(), "torque_gain_median": med[N_AXES:].tolist(),
             "angle_gain_max_axis": float(np.abs(med[:N_AXES]).max()),
             "torque_gain_max_axis": float(np.abs(med[N_AXES:]).max()), "points": int(len(rho)),
-            "trace_radius": traces[0], "every": int(every)}
+            "trace_radius": traces[0], "trace_steps": sorted(radius_steps(len(episodes[0]), every)),
+            "every": int(every)}
 
 
 def plot_loop_gains(path, runs: dict[str, dict]) -> None:
@@ -190,8 +206,9 @@ def plot_loop_gains(path, runs: dict[str, dict]) -> None:
 
     fig, axes = plt.subplots(1, 3, figsize=(15, 3.8))
     for (label, g), colour in zip(runs.items(), plt.cm.tab10.colors):
-        every = g.get("every", 10)  # (runs recorded before the probe spacing was a key: 10)
-        axes[0].plot((np.arange(len(g["trace_radius"])) + 1) * every, g["trace_radius"], "o-", ms=3, color=colour,
+        every = g.get("every", 10)  # (runs recorded before the probe spacing was a key: 10, every step of it)
+        steps = g.get("trace_steps") or (np.arange(len(g["trace_radius"])) + 1) * every
+        axes[0].plot(steps, g["trace_radius"], "o-", ms=3, color=colour,
                      lw=1.0, label=label)
         axes[1].plot(range(1, N_AXES + 1), g["angle_gain_median"], "o-", color=colour, label=label)
         axes[2].plot(range(1, N_AXES + 1), g["torque_gain_median"], "o-", color=colour, label=label)

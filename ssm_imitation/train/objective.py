@@ -1,11 +1,14 @@
 """What an encoder is trained to predict, and on which loop (config group `objective`).
 
-- `target`: "absolute" (the paper's: the leader's angles and torques `horizon` periods ahead) or
+- `target`: "absolute" (the paper's: the leader's angles and torques `horizon` periods ahead),
   "motion": the leader relative to the follower now, leader(t + h) - follower(t) for the angles
   and leader(t + h) + follower(t) for the torques (the action-reaction channel drives
-  tau_l + tau_f to 0), normalised by the statistics of that difference. The executed command adds
-  the follower back: the model holds the map as `act_base` (`Encoder.set_action_base`), so a
-  checkpoint is self-contained and every executor gives the same command.
+  tau_l + tau_f to 0), or "motion_angles": the angles so and the torques absolute (a commanded
+  torque relative to the one felt makes the force channel hold whatever force it feels, an
+  integrator of the grip). Each normalised by the statistics of that difference. The executed
+  command adds the follower back: the model holds the map as `act_base`
+  (`Encoder.set_action_base`), so a checkpoint is self-contained and every executor gives the
+  same command.
 - `chunk` (a model argument, interpolated from `objective.chunk`): the next k periods predicted at
   once, executed through temporal ensembling (`ssm_imitation.policy.ensemble`).
 - `rollout` R: the loss through the closed loop (the autoregressive learning of Sasagawa, Sakaino
@@ -30,7 +33,7 @@ import torch
 from ssm_imitation.models.sequence import run_sequence
 from ssm_imitation.keys import ACTION, ACTION_CHUNK, ACTION_SIGNALS, N_AXES, OBSERVATION, POS, TORQUE
 
-TARGETS = ("absolute", "motion")
+TARGETS = ("absolute", "motion", "motion_angles")
 ARM_ANGLES = slice(0, N_AXES - 1)  # observation / action channels of the arm's joint angles (rad)
 KEYFRAME_CAP = 4.0  # the most a step's motion change counts, in multiples of its mean
 
@@ -38,17 +41,18 @@ KEYFRAME_CAP = 4.0  # the most a step's motion change counts, in multiples of it
 def action_base(target: str, obs_signals: Sequence[str]) -> torch.Tensor:
     """[16, obs] the map from the physical observation added to the network's denormalised output:
     zeros for absolute targets; for motion targets +1 from each follower angle to the leader's and
-    -1 from each follower torque to the leader's (where the observation holds them)."""
+    (not for motion_angles) -1 from each follower torque to the leader's, where the observation
+    holds them."""
     signals = list(obs_signals)
     base = torch.zeros(N_AXES * len(ACTION_SIGNALS), N_AXES * len(signals))
     if target == "absolute":
         return base
-    if target != "motion":
+    if target not in TARGETS:
         raise ValueError(f"objective.target must be one of {TARGETS}, got {target!r}")
     if POS not in signals:
-        raise ValueError("objective.target=motion needs the follower angles in the observation (collect.obs_signals)")
+        raise ValueError(f"objective.target={target} needs the follower angles in the observation (collect.obs_signals)")
     for out, (signal, sign) in enumerate(((POS, 1.0), (TORQUE, -1.0))):
-        if signal in signals:
+        if signal in signals and (signal == POS or target == "motion"):
             i = signals.index(signal)
             base[out * N_AXES:(out + 1) * N_AXES, i * N_AXES:(i + 1) * N_AXES] = sign * torch.eye(N_AXES)
     return base
