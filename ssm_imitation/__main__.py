@@ -90,12 +90,8 @@ def run(cfg: DictConfig, run_dir: Path, choices: dict, records: dict[str, str] |
     them marks the run failed in metrics.json (`run.status`, `run.error`) and is raised again.
     """
     validate_config(cfg, choices)
-    from ssm_imitation.config import resolved
     from ssm_imitation.data import demo_folder
-    from ssm_imitation.data.atomic import atomic_write_text
-    from ssm_imitation.report import update_metrics
-    from ssm_imitation.train import load_policy, train_key
-    from ssm_imitation.train.trainer import check_lengths
+    from ssm_imitation.train import train_key
 
     seed = int(cfg.seed)
     key = train_key(cfg)
@@ -103,8 +99,29 @@ def run(cfg: DictConfig, run_dir: Path, choices: dict, records: dict[str, str] |
     _check_free(run_dir)  # early, before collecting or loading anything (taken for good below)
     stages = set(cfg.stages)
     folder = demo_folder(cfg.data.root, cfg.task, cfg.collect, cfg.bilateral, seed=seed)  # the one place
-    demos, policy = None, None
+    warm = None
+    if share_from is None and {"train", "evaluate_online"} & stages:  # a first run: the later stages'
+        from ssm_imitation import warmup                               # kernels compiled while it collects
 
+        warm = warmup.start(cfg.task.name, cfg.model.get("_target_"))
+    try:
+        return _accepted(cfg, run_dir, choices, records, share_from, key, stages, folder)
+    finally:
+        if warm is not None:
+            warmup.stop(warm)
+
+
+def _accepted(cfg: DictConfig, run_dir: Path, choices: dict, records: dict[str, str] | None, share_from: Path | None,
+              key: str, stages: set, folder: Path) -> dict:
+    """`run` from its collect stage on (see there)."""
+    from ssm_imitation.config import resolved
+    from ssm_imitation.data.atomic import atomic_write_text
+    from ssm_imitation.report import update_metrics
+    from ssm_imitation.train import load_policy
+    from ssm_imitation.train.trainer import check_lengths
+
+    seed = int(cfg.seed)
+    demos, policy = None, None
     if "collect" in stages:
         from ssm_imitation.teleop.collection import collect
 

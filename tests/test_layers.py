@@ -15,7 +15,7 @@ RANKS = {
     **dict.fromkeys(("keys", "config", "config_schema", "seeding", "simulation", "task_files", "errors", "study"), 0),
     **dict.fromkeys(("models", "control", "robot"), 1),
     **dict.fromkeys(("policy", "envs", "data", "report"), 2),
-    **dict.fromkeys(("teleop", "train", "evaluate"), 3),
+    **dict.fromkeys(("teleop", "train", "evaluate", "warmup"), 3),
     **dict.fromkeys(APPS, 4),
 }
 NEVER = [("evaluate", "train", "evaluation imports no training code"),

@@ -71,6 +71,7 @@ MAX_JOBS = 10_000  # runs of a study
 MAX_FPS = 1_000
 MAX_CHUNK = 1_000  # periods of a chunked prediction (objective.chunk)
 MAX_ROLLOUT = 100  # sequence passes of the closed-loop loss (objective.rollout)
+MAX_ENSEMBLE_EXPONENT = 50.0  # |objective.ensemble_decay| * (chunk - 1): the weights' range within exp(50)
 
 
 class NoScene(Group):
@@ -509,8 +510,6 @@ def _objective_needs_a_trained_encoder(c: dict, choices: dict):
 
 @rule("objective")
 def _ensemble_weights_finite(c: dict, choices: dict):
-    from ssm_imitation.models.base import MAX_ENSEMBLE_EXPONENT
-
     o = c["objective"]
     if not abs(o["ensemble_decay"]) * (o["chunk"] - 1) <= MAX_ENSEMBLE_EXPONENT:
         yield Problem("objective.ensemble_decay", o["ensemble_decay"],

@@ -23,6 +23,8 @@ A missing state key means zeros (start of an episode).
 
 from __future__ import annotations
 
+import math
+
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
@@ -31,18 +33,6 @@ from torchrl.envs import TensorDictPrimer
 from torchrl.modules import recurrent_mode
 
 from ssm_imitation.keys import ACTION, ACTION_CHUNK, IS_INIT, NEXT, OBSERVATION
-
-
-MAX_ENSEMBLE_EXPONENT = 50.0  # |ensemble_decay| * (chunk - 1): the weights' range stays within exp(50)
-
-
-def check_ensemble(chunk: int, decay: float) -> None:
-    """Refuse a chunk < 1 or an ensembling weight whose range exp(|m| (chunk - 1)) is not finite enough."""
-    if chunk < 1:
-        raise ValueError(f"chunk must be >= 1 period, got {chunk}")
-    if not abs(decay) * (chunk - 1) <= MAX_ENSEMBLE_EXPONENT:
-        raise ValueError(f"|ensemble_decay| * (chunk - 1) must be at most {MAX_ENSEMBLE_EXPONENT:g}, got "
-                         f"{decay} * {chunk - 1}")
 
 
 class Encoder(TensorDictModuleBase):
@@ -56,7 +46,8 @@ class Encoder(TensorDictModuleBase):
 
     def __init__(self, obs_dim: int, act_dim: int, chunk: int = 1, ensemble_decay: float = 0.0):
         super().__init__()
-        check_ensemble(int(chunk), float(ensemble_decay))
+        if int(chunk) < 1 or not math.isfinite(float(ensemble_decay)):
+            raise ValueError(f"chunk must be >= 1 period and ensemble_decay finite, got {chunk}, {ensemble_decay}")
         self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
         self.chunk = int(chunk)  # periods predicted per step (1: the next one only)
         self.ensemble_decay = float(ensemble_decay)  # temporal ensembling weight exp(-m i) of the executed command

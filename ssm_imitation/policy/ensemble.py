@@ -22,7 +22,7 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import TensorDictPrimer
 
-from ssm_imitation.models.base import check_ensemble
+from ssm_imitation.config_schema.groups import MAX_ENSEMBLE_EXPONENT
 from ssm_imitation.keys import ACTION, ACTION_CHUNK, ENSEMBLE_COUNT, ENSEMBLE_STATE, IS_INIT, NEXT
 
 
@@ -58,9 +58,9 @@ class TemporalEnsemble(TensorDictModuleBase):
 
     def __init__(self, chunk: int, decay: float, size: int = 16):
         super().__init__()
-        if int(chunk) < 2:
-            raise ValueError(f"TemporalEnsemble needs a chunk >= 2, got {chunk}")
-        check_ensemble(int(chunk), float(decay))
+        if int(chunk) < 2 or not abs(float(decay)) * (int(chunk) - 1) <= MAX_ENSEMBLE_EXPONENT:
+            raise ValueError(f"TemporalEnsemble needs a chunk >= 2 and |decay| * (chunk - 1) <= "
+                             f"{MAX_ENSEMBLE_EXPONENT:g} (finite weights), got {chunk}, {decay}")
         self.chunk, self.decay, self.size = int(chunk), float(decay), int(size)
         self.w, self.cum = ensemble_weights(self.chunk, self.decay)
         self.in_keys = [ACTION_CHUNK, IS_INIT, ENSEMBLE_STATE, ENSEMBLE_COUNT]
