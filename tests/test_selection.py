@@ -64,23 +64,29 @@ def test_the_effect_table_reads_the_x1_width_at_the_paper_dropout(tmp_path):
             _run(tmp_path, f"mamba-task={task}-d_model={width}-dropout={dropout}-robust=none",
                  [f"model.d_model={width}", f"model.dropout={dropout}", "robust=none"], task, 0, 0.2, radius=radius)
     text = write_selection_report(tmp_path).read_text()
-    assert "| mamba | none | 0/10 | 0/10 | 1.11 / 1.11 |" in text
-    assert "1.22" not in text and "1.33" not in text
+    effect = text[text.index("## Each robustness measure alone"):]
+    assert "| mamba | none | 0/10 | 0/10 | 1.11 / 1.11 |" in effect
+    assert "1.22" not in effect and "1.33" not in effect
 
 
-def test_the_selection_probes_exactly_the_runs_its_effect_table_reads(tmp_path):
-    """select.yaml's `probe` and the report's rule agree: every effect-table cell has its loop
-    gains, and no run outside the table pays for the probes."""
+def test_the_selection_probes_exactly_the_runs_its_tables_read(tmp_path):
+    """select.yaml's `probe` and the report's rules agree: every effect-table cell has its loop
+    gains, the blocks probed for their own table (bi_act's paper-like candidate, every mamba_paper
+    objective) show theirs, and no other run pays for the probes."""
     jobs = study_jobs(compose(["+experiment=select"]).study)
     for job in jobs:
         probed = "evaluate.stability_every=null" not in job.overrides
         task = dict(o.split("=", 1) for o in job.overrides)["task"]
         _run(tmp_path, job.name, [o for o in job.overrides if not o.startswith("task=")], task, 0, 0.2,
              radius=1.5 if probed else None)
-    rows = [line for line in write_selection_report(tmp_path).read_text().splitlines()
-            if line.startswith(("| mamba |", "| lstm |", "| transformer"))]
-    assert len(rows) == 13 and all(line.count("1.50 / 1.50") == 1 for line in rows), rows
-    assert sum("evaluate.stability_every=null" not in j.overrides for j in jobs) == 13 * 2
+    text = write_selection_report(tmp_path).read_text()
+    effect = text[text.index("## Each robustness measure alone"):].splitlines()
+    rows = [line for line in effect if line.startswith(("| mamba |", "| lstm |", "| transformer"))]
+    assert len(rows) == 4 + 5 and all(line.count("1.50 / 1.50") == 1 for line in rows), rows
+    candidates = [line for line in text[:text.index("## Each robustness measure alone")].splitlines()
+                  if line.startswith("| `") and "1.50 / 1.50" in line]
+    assert len(candidates) == 4 + 1 + 4  # the grids' paper candidates, bi_act's, mamba_paper's objectives
+    assert sum("evaluate.stability_every=null" not in j.overrides for j in jobs) == (4 + 1 + 4 + 5) * 2
 
 
 def test_a_probe_on_a_value_the_block_does_not_sweep_is_refused():

@@ -3,8 +3,10 @@ and the effect of each robustness measure alone.
 
 `write_selection_report(sweep_dir)` reads a `+experiment=select` sweep folder and writes
 `report/selection.md`. The choice per encoder: the candidate with the most validation successes
-over both tasks; a tie goes to the lower mean best validation loss (demonstrations held out of
-training). No test trial is read.
+over both tasks; a tie goes to the one whose validation trials got further in the task (the mean
+index of the furthest phase reached, `evaluate.online.phase_tally`), then to the lower mean best
+validation loss (demonstrations held out of training; comparable only within one objective). No
+test trial is read.
 """
 
 from __future__ import annotations
@@ -17,16 +19,28 @@ import numpy as np
 from ssm_imitation.data.atomic import atomic_write_text
 from ssm_imitation.report.study_runs import StudyRun, load_runs
 
-ENCODERS = ("mamba", "lstm", "transformer_full", "transformer_w20")
+ENCODERS = ("mamba", "lstm", "transformer_full", "transformer_w20", "bi_act", "mamba_paper")
 WIDTH = {"mamba": "model.d_model", "lstm": "model.hidden", "transformer_full": "model.d_model",
-         "transformer_w20": "model.d_model"}
+         "transformer_w20": "model.d_model", "bi_act": "model.d_model", "mamba_paper": "model.d_model"}
 TASKS = ("cup_placing", "case_loading")
+SWEPT = ("model.dropout", "objective", "objective.chunk", "robust")  # what a grid varies besides the width
+PAPER_GRIDS = ENCODERS[:4]  # the grids whose run at the paper's width, dropout and objective is the effect table's "none"
 
 
 def _candidate(r: StudyRun, encoder: str) -> tuple[str, ...]:
     """The candidate's own overrides (what the grid varies), without the task."""
-    keys = (WIDTH[encoder], "model.dropout", "robust")
+    keys = (WIDTH[encoder], *SWEPT)
     return tuple(f"{k}={r.override(k)}" for k in keys if r.override(k) is not None)
+
+
+PROGRESS = ("none", "reached", "grasped", "lifted", "carried", "placed", "released")  # furthest phase, in order
+
+
+def _progress(r: StudyRun) -> float:
+    """The mean index (0 none .. 6 released) of the furthest phase the run's trials reached (0 without tally)."""
+    tally = (r.metrics.get("online") or {}).get("phases") or {}
+    n = sum(tally.values())
+    return sum(PROGRESS.index(p) * k for p, k in tally.items() if p in PROGRESS) / n if n else 0.0
 
 
 def _success(r: StudyRun) -> tuple[int, int]:
@@ -48,7 +62,7 @@ def choices(runs: list[StudyRun]) -> dict[str, dict]:
         def score(cand):
             wins = sum(_success(table[cand][t])[0] for t in TASKS if t in table[cand])
             loss = float(np.mean([table[cand][t].metrics["train"]["best_val_loss"] for t in table[cand]]))
-            return -wins, loss
+            return -wins, -float(np.mean([_progress(table[cand][t]) for t in table[cand]])), loss
 
         ranked = sorted(table, key=score)
         out[enc] = {"candidates": {c: table[c] for c in ranked}, "chosen": ranked[0],
@@ -67,18 +81,25 @@ def write_selection_report(sweep_dir: str | Path) -> Path:
              "trials and the demonstrations); ties by the best validation loss. The choice is the first row.", ""]
     chosen = choices(runs)
     for enc, c in chosen.items():
-        lines += [f"## {enc}", "", "| candidate | " + " | ".join(f"{t} (validation)" for t in TASKS)
-                  + " | best validation loss (mean) |", "|---|" + "---|" * len(TASKS) + "---|"]
+        scenes = sorted({(r.config.get("scene") or {}).get("name", "varied") for by in c["candidates"].values()
+                         for r in by.values()})
+        lines += [f"## {enc}", "", f"Validation trials on the {' and '.join(scenes)} scene.", "",
+                  "| candidate | " + " | ".join(f"{t} (validation)" for t in TASKS)
+                  + " | furthest phase (mean, 0-6) | best validation loss (mean) | spectral radius (cup / case) "
+                  "| angle gain (cup / case) |", "|---|" + "---|" * len(TASKS) + "---|---|---|---|"]
         for cand, by_task in c["candidates"].items():
             cells = [f"{_success(by_task[t])[0]}/{_success(by_task[t])[1]}" if t in by_task else "–" for t in TASKS]
             loss = np.mean([r.metrics["train"]["best_val_loss"] for r in by_task.values()])
+            progress = np.mean([_progress(r) for r in by_task.values()])
+            loop = [" / ".join(_loop_cell(by_task.get(t), m) for t in TASKS) for m in ("radius", "angle")]
             mark = " **(chosen)**" if cand == c["chosen"] else ""
-            lines.append(f"| `{' '.join(cand)}`{mark} | " + " | ".join(cells) + f" | {loss:.4f} |")
+            lines.append(f"| `{' '.join(cand)}`{mark} | " + " | ".join(cells) + f" | {progress:.2f} | {loss:.4f} | "
+                         + " | ".join(loop) + " |")
         if not c["complete"]:
             lines.append("\n(some candidates lack a task: the study has not finished)")
         lines.append("")
     x1 = _x1_widths(runs)
-    effects = [r for r in runs if (r.block.endswith("_effect") or (r.block in ENCODERS and _is_paper_width(r, x1)))
+    effects = [r for r in runs if (r.block.endswith("_effect") or (r.block in PAPER_GRIDS and _is_paper_width(r, x1)))
                and (r.metrics.get("online") or {}).get("successes") is not None]
     if effects:
         lines += ["## Each robustness measure alone", "",
@@ -104,6 +125,12 @@ def write_selection_report(sweep_dir: str | Path) -> Path:
     return atomic_write_text(sweep_dir / "report" / "selection.md", "\n".join(lines) + "\n")
 
 
+def _loop_cell(r: StudyRun | None, measure: str) -> str:
+    """A run's loop measure ("radius", "angle") to two decimals; "–" where it was not probed."""
+    v = float("nan") if r is None else r.loop()[measure]
+    return "–" if np.isnan(v) else f"{v:.2f}"
+
+
 def _x1_widths(runs: list[StudyRun]) -> dict[str, str]:
     """Each encoder block's x1 width, the smallest its grid sweeps (the grid's x1 is the paper's width)."""
     swept: dict[str, set[int]] = defaultdict(set)
@@ -114,5 +141,7 @@ def _x1_widths(runs: list[StudyRun]) -> dict[str, str]:
 
 
 def _is_paper_width(r: StudyRun, x1: dict[str, str]) -> bool:
-    """A grid run at the paper's width (not overridden, or overridden to its block's x1) and dropout 0.25."""
-    return r.override(WIDTH[r.block]) in (None, x1.get(r.block)) and r.override("model.dropout") == "0.25"
+    """A grid run at the paper's width (not overridden, or overridden to its block's x1), dropout 0.25
+    and objective (absolute targets)."""
+    return (r.override(WIDTH[r.block]) in (None, x1.get(r.block)) and r.override("model.dropout") == "0.25"
+            and r.override("objective") in (None, "absolute"))
