@@ -3,7 +3,8 @@
 # sweep_scale.seeds (0, 1, 2; scale=quick: 0), then `python -m ssm_imitation.report multirun/paper`
 # writes multirun/paper/report/paper.md beside the paper's numbers. The blocks:
 # - Table II (table2_*: the blind baselines, the selected rows, the paper's rows; +experiment=table2
-#   runs these alone, into the same sweep folder);
+#   runs these alone, into the same sweep folder), on the default varied scene and on the paper's
+#   fixed scene (scene=fixed), where the paper's figures stand;
 # - Table I: its four rows on the up-down tasks (its cup-placing and case-loading cells are the
 #   Table II runs of the same rows: the low-pass filter acts at execution only);
 # - execution effects: the Transformers without the 0.3 s low-pass filter (against table2_paper's
@@ -31,16 +32,21 @@ study:
       sweep:
         +experiment/table2_row: [replay_demo, replay_mean]
         task: [cup_placing, case_loading]
+        scene: ${sweep_scale.scenes}
         train.seed: [0]  # they train nothing: every training seed gives the same 20 trials, so they run once
     table2_selected:
       sweep:
-        +experiment/table2_row: [mamba_selected, lstm_selected, transformer_full_selected, transformer_w20_selected]
+        +experiment/table2_row: [mamba_selected, lstm_selected, transformer_full_selected, transformer_w20_selected,
+                                 bi_act_selected]
         task: [cup_placing, case_loading]
+        scene: ${sweep_scale.scenes}
         train.seed: ${sweep_scale.seeds}
     table2_paper:
       sweep:
-        +experiment/table2_row: [mamba_w20, mamba_w20_4x, transformer_full_lpf, transformer_w20_lpf, lstm_w20]
+        +experiment/table2_row: [mamba_w20, mamba_w20_absolute, mamba_w20_4x, transformer_full_lpf, transformer_w20_lpf,
+                                 lstm_w20]
         task: [cup_placing, case_loading]
+        scene: ${sweep_scale.scenes}
         train.seed: ${sweep_scale.seeds}
     table1:
       base: ["stages=[collect,train,evaluate_offline,report]"]

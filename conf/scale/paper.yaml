@@ -2,4 +2,5 @@
 # Paper scale (the defaults): 24 demos, 18 train / 6 test, 20 closed-loop trials.
 sweep_scale:
   seeds: [0, 1, 2]   # training seeds of the studies (experiment/table2, paper)
+  scenes: [varied, fixed]  # the scenes of the studies' Table II: the default, and the paper's
   gmlp_n_train: 16  # training demos of the gated-MLP analysis (the paper: 16 train / 8 test)

@@ -12,4 +12,5 @@ evaluate:
   stability_every: 80  # loop-gain probes every 8 s of demo (a whole-episode Transformer's radius takes ~10 s)
 sweep_scale:
   seeds: [0]   # one training seed in the studies
+  scenes: [varied]  # Table II on the default scene only
   gmlp_n_train: 3  # training demos of the gated-MLP analysis (of the 5)

@@ -429,6 +429,7 @@ class SweepScale(Group):
     """What a study's size depends on (conf/scale/*.yaml)."""
 
     seeds: Annotated[list[Index], Field(min_length=1), AfterValidator(unique)]  # training seeds
+    scenes: Annotated[list[Literal["varied", "fixed"]], Field(min_length=1), AfterValidator(unique)] = ["varied"]  # Table II's
     gmlp_n_train: Size(MAX_DEMOS)  # training demos of the gated-MLP analysis
 
 

@@ -109,7 +109,7 @@ def closed_loop_radius(policy, encoder, observations: np.ndarray, every: int = 1
 
 
 DENSE_MAX = 256  # loop states up to this size get the whole Jacobian and its eigenvalues; larger, Arnoldi (ARPACK)
-ARNOLDI_NCV, ARNOLDI_TOL, ARNOLDI_RESTARTS = 30, 1e-2, 30  # Krylov basis size, relative tolerance, restarts
+ARNOLDI_NCV, ARNOLDI_TOL, ARNOLDI_RESTARTS = 30, 1e-2, 8  # Krylov basis size, relative tolerance, restarts
 POWER_STEPS = 40  # where Arnoldi does not converge: products of the power iteration (growth over the last half)
 
 

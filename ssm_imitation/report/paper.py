@@ -40,15 +40,18 @@ TABLE1_ROWS = {"+experiment/table1_row": {r: r for r in PAPER["table1"]["rows"]}
                "+experiment/table2_row": {"mamba_w20": "mamba_w20", "transformer_full_lpf": "transformer_full",
                                           "transformer_w20_lpf": "transformer_w20", "lstm_w20": "lstm_w20"}}
 TABLE2_LABELS = {**{k: v["label"] for k, v in PAPER["table2"]["rows"].items()},
+                 "mamba_w20_absolute": "Mamba (w=20), the paper's absolute targets",
                  "lstm_w20": "LSTM (w=20) (not in the paper's table)",
                  "mamba_selected": "Mamba (w=20), selected", "lstm_selected": "LSTM (w=20), selected",
                  "transformer_full_selected": "Transformer (w=T), selected",
                  "transformer_w20_selected": "Transformer (w=20), selected",
+                 "bi_act_selected": "Bi-ACT: Transformer (w=T) with chunks, selected (not in the paper's table)",
                  "replay_demo": "blind replay of a training demonstration",
                  "replay_mean": "blind replay of the mean demonstration"}
 # a selected row stands beside the paper's row of the same encoder (the paper's figure, its verdict)
-PAPER_ROW = {"mamba_selected": "mamba_w20", "transformer_full_selected": "transformer_full_lpf",
-             "transformer_w20_selected": "transformer_w20_lpf"}
+PAPER_ROW = {"mamba_selected": "mamba_w20", "mamba_w20_absolute": "mamba_w20",
+             "transformer_full_selected": "transformer_full_lpf", "transformer_w20_selected": "transformer_w20_lpf"}
+SCENES = {"varied": "the default varied scene (it needs feedback)", "fixed": "the paper's fixed scene"}
 VERDICTS = ("agrees", "does not agree")
 
 
@@ -110,6 +113,8 @@ class Report:
 def table1(rep: Report, runs: list[StudyRun]) -> None:
     cells: dict[tuple[str, str], list[float]] = defaultdict(list)
     for r in runs:
+        if scene_of(r) != "varied":  # (the object tasks' Table II runs on the fixed scene have other demos)
+            continue
         for key, rows in TABLE1_ROWS.items():
             row = rows.get(r.override(key) or "")
             if row and "offline" in r.metrics:
@@ -165,16 +170,28 @@ def _tally(rs: list[StudyRun], key: str) -> str:
     return ", ".join(f"{k} {v}" for k, v in total.items() if v) or "–"
 
 
+def scene_of(r: StudyRun) -> str:
+    """The scene option a run was trialled on (runs recorded before the scene group: varied)."""
+    return (r.config.get("scene") or {}).get("name", "varied")
+
+
 def table2(rep: Report, runs: list[StudyRun]) -> None:
+    """Table II, one section per scene (the varied one first)."""
+    for scene in SCENES:
+        table2_scene(rep, [r for r in runs if scene_of(r) == scene], scene)
+
+
+def table2_scene(rep: Report, runs: list[StudyRun], scene: str) -> None:
     t2 = PAPER["table2"]
     rows = [row for row in TABLE2_LABELS if any(_online(runs, row, t) for t in t2["tasks"])]
     if not rows:
         return
-    rep.add("## Table II: closed-loop success", "",
-            f"Successes of {t2['trials']} test trials per training seed, the pooled rate and its 95 % interval "
-            "(a bootstrap over seeds and trials, never narrower than the pooled Wilson interval). Rule: "
-            "\"within interval\" when the paper's rate lies in ours. The paper ran a real CRANE-X7 on its fixed "
-            "scene; this benchmark varies the scene per trial (README, \"A benchmark that needs feedback\").", "",
+    rep.add(f"## Table II: closed-loop success, {scene} scene", "",
+            f"On {SCENES[scene]}. Successes of {t2['trials']} test trials per training seed, the pooled rate and "
+            "its 95 % interval (a bootstrap over seeds and trials, never narrower than the pooled Wilson interval). "
+            "Rule: \"within interval\" when the paper's rate lies in ours. The paper ran a real CRANE-X7 on its "
+            "fixed scene; the varied scene draws, per trial, what the arm meets on contact (docs/robot-and-tasks.md).",
+            "",
             "| model | " + " | ".join(f"{TASK_TITLES[t]}: paper | ours per seed | pooled [95 %] | verdict"
                                        for t in t2["tasks"]) + " |",
             "|---|" + "---|---|---|---|" * len(t2["tasks"]))
@@ -192,7 +209,7 @@ def table2(rep: Report, runs: list[StudyRun]) -> None:
             if paper is not None:
                 rate = paper[j] / t2["trials"]
                 verdict = "within interval" if lo <= rate <= hi else "disagrees"
-                rep.verdict(f"Table II, {TASK_TITLES[t]}: {TABLE2_LABELS[row]}", verdict == "within interval",
+                rep.verdict(f"Table II ({scene} scene), {TASK_TITLES[t]}: {TABLE2_LABELS[row]}", verdict == "within interval",
                             f"paper {paper[j]}/{t2['trials']}, ours {k}/{n} [{lo:.2f}, {hi:.2f}]")
             parts += [f"{paper[j]}/{t2['trials']}" if paper else "–", per_seed, f"{k}/{n} [{lo:.2f}, {hi:.2f}]", verdict]
         rep.add(f"| {TABLE2_LABELS[row]} | " + " | ".join(parts) + " |")
@@ -228,7 +245,7 @@ def table2(rep: Report, runs: list[StudyRun]) -> None:
         ax.invert_yaxis()
         ax.grid(alpha=0.3)
     fig.tight_layout()
-    rep.figure("table2.png", f"{t2['where']} is a table of k/20 per model on the real robot (red crosses).", fig)
+    rep.figure(f"table2_{scene}.png", f"{t2['where']} is a table of k/20 per model on the real robot (red crosses).", fig)
 
 
 # ---------------------------------------------------------------- the analyses of section IV-B
@@ -397,35 +414,44 @@ def gmlp(rep: Report, runs: list[StudyRun]) -> None:
 
 
 def execution_effects(rep: Report, runs: list[StudyRun]) -> None:
+    """The 4x-speed and low-pass effects, per scene (their rows' runs on it)."""
     t2 = PAPER["table2"]
     lines = []
-    for t in t2["tasks"]:
-        j = t2["tasks"].index(t)
-        one, four = _online(runs, "mamba_w20", t), _online(runs, "mamba_w20_4x", t)
-        if one and four:
-            (k1, n1, _), (k4, n4, _) = _pooled(one), _pooled(four)
-            drop = k1 / n1 - k4 / n4
-            v = (rep.verdict(f"4x speed: a minimal decrease, {TASK_TITLES[t]}", drop <= 0.2, f"{k1}/{n1} -> {k4}/{n4}")
-                 if k1 else "not testable: no success at 100 ms to lose")
-            p = t2["rows"]["mamba_w20"]["successes"][j], t2["rows"]["mamba_w20_4x"]["successes"][j]
-            lines.append(f"| Mamba at 4x speed (25 ms), {TASK_TITLES[t]} | {p[0]}/20 -> {p[1]}/20 | {k1}/{n1} -> {k4}/{n4} | "
-                         "the rate falls by at most 0.20 | " + v + " |")
-        for w, label in (("full", "w=T"), ("w20", "w=20")):
-            with_, without = _online(runs, f"transformer_{w}_lpf", t), _online(runs, f"transformer_{w}", t)
-            if with_ and without:
-                (kw, nw, _), (ko, no, _) = _pooled(with_), _pooled(without)
-                vib = [float(np.mean([r.metrics["online"]["hf_rms_reference"] for r in rs])) for rs in (with_, without)]
-                v = rep.verdict(f"LPF on the Transformer ({label}), {TASK_TITLES[t]}", kw / nw >= ko / no and vib[0] < vib[1],
-                                f"{ko}/{no} -> {kw}/{nw}, vibration {vib[1]:.4f} -> {vib[0]:.4f} rad")
-                lines.append(f"| Transformer ({label}) with the 0.3 s LPF, {TASK_TITLES[t]} | (improves) | "
-                             f"{ko}/{no} -> {kw}/{nw}; vibration {vib[1]:.4f} -> {vib[0]:.4f} rad | no lower rate and less "
-                             f"vibration with it | {v} |")
+    for scene in SCENES:
+        _effects(rep, [r for r in runs if scene_of(r) == scene], scene, t2, lines)
     if lines:
         text = PAPER["text"]
         rep.add("## Execution effects (section IV-C)", "",
                 f"*{text['speedup']['claim']}* ({text['speedup']['where']}); *{text['lpf']['claim']}* ({text['lpf']['where']}). "
                 "Pooled over seeds; vibration: RMS of the commanded arm angles above the cut-off.", "",
                 "| effect | paper | ours | rule | verdict |", "|---|---|---|---|---|", *lines, "")
+
+
+def _effects(rep: Report, runs: list[StudyRun], scene: str, t2: dict, lines: list[str]) -> None:
+    for t in t2["tasks"]:
+        j = t2["tasks"].index(t)
+        one, four = _online(runs, "mamba_w20", t), _online(runs, "mamba_w20_4x", t)
+        if one and four:
+            (k1, n1, _), (k4, n4, _) = _pooled(one), _pooled(four)
+            drop = k1 / n1 - k4 / n4
+            v = (rep.verdict(f"4x speed: a minimal decrease, {TASK_TITLES[t]}, {scene} scene", drop <= 0.2,
+                             f"{k1}/{n1} -> {k4}/{n4}")
+                 if k1 else "not testable: no success at 100 ms to lose")
+            p = t2["rows"]["mamba_w20"]["successes"][j], t2["rows"]["mamba_w20_4x"]["successes"][j]
+            lines.append(f"| Mamba at 4x speed (25 ms), {TASK_TITLES[t]}, {scene} scene | {p[0]}/20 -> {p[1]}/20 | "
+                         f"{k1}/{n1} -> {k4}/{n4} | "
+                         "the rate falls by at most 0.20 | " + v + " |")
+        for w, label in (("full", "w=T"), ("w20", "w=20")):
+            with_, without = _online(runs, f"transformer_{w}_lpf", t), _online(runs, f"transformer_{w}", t)
+            if with_ and without:
+                (kw, nw, _), (ko, no, _) = _pooled(with_), _pooled(without)
+                vib = [float(np.mean([r.metrics["online"]["hf_rms_reference"] for r in rs])) for rs in (with_, without)]
+                v = rep.verdict(f"LPF on the Transformer ({label}), {TASK_TITLES[t]}, {scene} scene",
+                                kw / nw >= ko / no and vib[0] < vib[1],
+                                f"{ko}/{no} -> {kw}/{nw}, vibration {vib[1]:.4f} -> {vib[0]:.4f} rad")
+                lines.append(f"| Transformer ({label}) with the 0.3 s LPF, {TASK_TITLES[t]}, {scene} scene | (improves) | "
+                             f"{ko}/{no} -> {kw}/{nw}; vibration {vib[1]:.4f} -> {vib[0]:.4f} rad | no lower rate and less "
+                             f"vibration with it | {v} |")
 
 
 # ---------------------------------------------------------------- the report
