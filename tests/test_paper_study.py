@@ -61,6 +61,28 @@ def test_every_job_of_the_quick_study_finishes_and_the_report_rebuilds_the_same(
     assert _files(sweep / "report") == first  # byte-identical
 
 
+def test_its_results_page_is_the_report_with_a_header(quick_study, tmp_path):
+    """`python -m ssm_imitation.report SWEEP --docs DIR`'s page (docs/results/paper.md): the
+    report with its header inserted, the figures it shows beside it (written from the report the
+    test above built, without drawing the figures again)."""
+    from ssm_imitation.report.pages import figures_of, page_problems, split_page, write_page
+    from ssm_imitation.report.paper import write_paper_report
+    from ssm_imitation.report.study_runs import load_runs
+
+    sweep, _, _ = quick_study
+    runs = len(load_runs(sweep))
+    report = sweep / "report" / "paper.md"
+    if not report.is_file():
+        write_paper_report(sweep)
+    docs = tmp_path / "results"
+    page = write_page(report, docs, f"python -m ssm_imitation.report {sweep.name} --docs results", sweep.name, runs)
+    text = page.read_text()
+    assert page.name == "paper.md" and page_problems(text) == []
+    rows, body = split_page(text)
+    assert body == report.read_text() and rows["sweep folder"] == f"`{sweep.name}` ({runs} finished runs)"
+    assert figures_of(body) and all((docs / f).is_file() for f in figures_of(body))
+
+
 def test_a_killed_study_run_again_redoes_no_finished_run(quick_study, tmp_path):
     """Kill a study (one block) once two of its runs finished; run it again: the finished runs are
     untouched (their checkpoints keep their bytes and times) and the others complete."""

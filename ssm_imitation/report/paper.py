@@ -174,7 +174,8 @@ def table2(rep: Report, runs: list[StudyRun]) -> None:
             f"Successes of {t2['trials']} test trials per training seed, the pooled rate and its 95 % interval "
             "(a bootstrap over seeds and trials, never narrower than the pooled Wilson interval). Rule: "
             "\"within interval\" when the paper's rate lies in ours. The paper ran a real CRANE-X7 on its fixed "
-            "scene; this benchmark varies the scene per trial (README, \"A benchmark that needs feedback\").", "",
+            "scene; this benchmark varies the scene per trial (docs/robot-and-tasks.md, \"A benchmark that needs "
+            "feedback\").", "",
             "| model | " + " | ".join(f"{TASK_TITLES[t]}: paper | ours per seed | pooled [95 %] | verdict"
                                        for t in t2["tasks"]) + " |",
             "|---|" + "---|---|---|---|" * len(t2["tasks"]))
@@ -431,13 +432,14 @@ def execution_effects(rep: Report, runs: list[StudyRun]) -> None:
 # ---------------------------------------------------------------- the report
 
 
-def write_paper_report(sweep_dir: str | Path) -> Path:
-    """Build `<sweep_dir>/report/paper.md` (and its figures) from the finished runs; returns its path."""
+def write_paper_report(sweep_dir: str | Path, out: str | Path | None = None) -> Path:
+    """Build `<sweep_dir>/report/paper.md` (or `<out>/paper.md`) and its figures from the finished
+    runs; returns its path."""
     sweep_dir = Path(sweep_dir)
     runs = load_runs(sweep_dir)
     if not runs:
         raise FileNotFoundError(f"no finished runs (config.yaml and metrics.json) under {sweep_dir}")
-    out = sweep_dir / REPORT_DIR
+    out = sweep_dir / REPORT_DIR if out is None else Path(out)
     rep = Report(out)
     seeds = sorted({r.seed for r in runs})
     rep.add(f"# The paper, reproduced: {PAPER['source']}", "",

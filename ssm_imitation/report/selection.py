@@ -56,7 +56,9 @@ def choices(runs: list[StudyRun]) -> dict[str, dict]:
     return out
 
 
-def write_selection_report(sweep_dir: str | Path) -> Path:
+def write_selection_report(sweep_dir: str | Path, out: str | Path | None = None) -> Path:
+    """Build `<sweep_dir>/report/selection.md` (or `<out>/selection.md`) from the finished runs;
+    returns its path."""
     sweep_dir = Path(sweep_dir)
     runs = load_runs(sweep_dir)
     if not runs:
@@ -101,7 +103,8 @@ def write_selection_report(sweep_dir: str | Path) -> Path:
                         for m in ("radius", "angle")]
                 lines.append(f"| {enc} | {measure} | " + " | ".join(cells + loop) + " |")
         lines.append("")
-    return atomic_write_text(sweep_dir / "report" / "selection.md", "\n".join(lines) + "\n")
+    out = sweep_dir / "report" if out is None else Path(out)
+    return atomic_write_text(out / "selection.md", "\n".join(lines) + "\n")
 
 
 def _x1_widths(runs: list[StudyRun]) -> dict[str, str]:
