@@ -5,7 +5,7 @@
 Runs `python -m ssm_imitation <pair> data.root=<empty tmp> hydra.run.dir=<tmp>` for every pair
 below and prints, per pair, the exit code, the wall time (s), the number of stderr lines and the
 line itself, and whether anything was written (a demo cache or a run folder): nothing may be,
-since the config is checked before any stage. The table in the README is this script's output.
+since the config is checked before any stage. docs/checked-inputs.md lists the pairs and their lines.
 `tests/test_config_schema.py` checks the same pairs in-process and a few of them through the app.
 """
 

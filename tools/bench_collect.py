@@ -24,6 +24,8 @@ and prints their real-time factors side by side with the ratios. Target: teleop 
 else: operator, law, leader and env layers, IK, bookkeeping, recording; per 2 ms substep) come
 from the same timed runs of the Python path, so load from other processes that changes between
 runs does not enter them; "rest compiled" subtracts that physics time from the compiled trials'.
+Writes benchmarks/collect.json (`_records.py`): per task the real-time factors (target: teleop
+>= 20x), the physics share and the rest per substep.
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 import time  # noqa: E402
 
 from _before import BEFORE, run_script  # noqa: E402
+from _records import row, write_record  # noqa: E402
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
@@ -151,6 +154,24 @@ def main() -> None:
     verdict = "ok" if worst["teleop"] >= 20 else (
         "BELOW TARGET" + (f"; its physics alone runs at {worst['physics']:.1f}x" if worst["physics"] < 20 else ""))
     print(f"slowest teleop: {worst['task']} {worst['teleop']:.1f}x real time (target >= 20x): {verdict}")
+    records = []
+    for r in rows:
+        sim = f"{r['sim_s']:.1f} s simulated"
+        records += [
+            row(f"{r['task']}: collection trial (teleop, compiled substeps)", r["teleop"], "x real time",
+                "simulated time", ">= 20", f"{sim}, one core"),
+            row(f"{r['task']}: the same trials, Python substeps", r["python"], "x real time", "simulated time", None, sim),
+            row(f"{r['task']}: follower alone under a held policy", r["follower"], "x real time", "simulated time"),
+            row(f"{r['task']}: bare mj_step of both arms", r["mj_step"], "x real time", "simulated time"),
+            row(f"{r['task']}: the trials' physics (mj_step1 / mj_step2)", r["physics"], "x real time",
+                "simulated time", None, "the floor of this collection"),
+            row(f"{r['task']}: physics share of the trial's wall time", r["physics_share"], "",
+                "wall time of the Python-path trials"),
+            row(f"{r['task']}: everything but physics, per substep (Python path)", r["rest_us"], "us",
+                "-", None, "operator, law, leader and env layers, IK, bookkeeping, recording"),
+            row(f"{r['task']}: everything but physics, per substep (compiled)", r["rest_compiled_us"], "us", "-"),
+        ]
+    write_record("collect", records)
 
 
 if __name__ == "__main__":

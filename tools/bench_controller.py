@@ -23,7 +23,9 @@ Rows (per control period; median over `repeats` interleaved rounds, ratio per ro
                              (`control.lockstep`; the sine operator as a joint impedance whose
                              reference rows it fills for each run, `take_steady`)
 robosuite's own env.step calls the controller once per substep, so only the project's
-`TaskEnv.step` (collection, evaluation) takes the compiled path.
+`TaskEnv.step` (collection, evaluation) takes the compiled path. Writes
+benchmarks/controller.json (`_records.py`): every row's ratio to the raw follower steps, the
+target (<= 2x) on the compiled substeps, the path collection and evaluation run.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ import time
 import mujoco
 import numpy as np
 from _before import BEFORE, run_script
+from _records import row, write_record
 
 import ssm_imitation.robot  # noqa: F401  registers CraneX7 and BILATERAL
 from ssm_imitation.control import LeaderReference, PolicyReference
@@ -42,6 +45,7 @@ from ssm_imitation.robot import LeaderArm
 
 PERIOD = 0.1  # s
 SUBSTEPS = 50
+TARGET = "<= 2"  # a teleoperation period against the follower's raw mj_step calls, on the compiled path
 
 
 class SineOperator:
@@ -192,6 +196,14 @@ def main():
     compiled = float(np.median(np.array(rows["teleop, compiled substeps"]) / raw_t))
     print(f"teleop control period / raw follower mj_step: {ratio:.2f}x, compiled substeps {compiled:.2f}x (target <= 2x); "
           f"/ raw mj_step of both arms: {both:.2f}x")
+    records = [row(f"{name} (one 100 ms period, 50 substeps)", float(np.median(np.array(ts) / raw_t)), "x",
+                   "raw mj_step x50 of the follower's model, same process",
+                   TARGET if name == "teleop, compiled substeps" else None,
+                   f"{float(np.median(ts)) / SUBSTEPS * 1e6:.1f} us per substep")
+               for name, ts in rows.items() if name != "raw mj_step x50"]
+    records.append(row("teleop control period / both arms' raw mj_step", both, "x",
+                       "raw mj_step x50 of the follower's and the leader's models"))
+    write_record("controller", records)
 
 
 if __name__ == "__main__":

@@ -13,7 +13,9 @@ Rows (each the median of `--repeats` timed rounds; ratio = reference time / befo
   and the `ExecutedPolicy` around it, against mambapy's `Mamba.step` (one layer).
 - transformer step: the TensorDict call with a full context of 20, 200, 600 rows (O(context))
   against the Mamba TensorDict call (O(1)), current code only.
-Needs the `bench` extra (mambapy).
+Needs the `bench` extra (mambapy). Writes benchmarks/encoders.json (`_records.py`): the "after"
+CPU ratios, with the targets: policy call (TensorDict) >= 7x mambapy's step, block with gMLP
+(T = 200) >= 4x mambapy's block at every thread count.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import time
 import numba
 import torch
 from _before import BEFORE, load
+from _records import row, write_record
 from mambapy.mamba import Mamba as RefMamba
 from mambapy.mamba import MambaBlock as RefBlock
 from mambapy.mamba import MambaConfig
@@ -38,6 +41,7 @@ from ssm_imitation.models.selective_scan import selective_scan
 from ssm_imitation.policy.executed import make_policy
 
 D_INNER, D_STATE, BATCH = 32, 4, 18
+TARGETS = {"policy call B=1 Mamba TensorDict": ">= 7", "block (gmlp) fwd+bwd T=200": ">= 4"}  # ratio to mambapy
 OLD: dict = {}  # module name -> main's module before issue 16 (filled in main())
 
 
@@ -207,6 +211,19 @@ def _print(rows, unit: str, scale: float, threads: int) -> None:
               f" {wall[0]:>6.1f}x {cpu[0]:>5.1f}x {wall[1]:>6.1f}x {cpu[1]:>5.1f}x", flush=True)
 
 
+def _rows(rows, unit: str, scale: float, threads: int, before: str) -> list[dict]:
+    """Records of printed rows (name, times [ref, before, after], wall ratios, CPU ratios): the
+    current code's CPU ratio, the target of the rows `TARGETS` names."""
+    out = []
+    for name, times, wall, cpu in rows:
+        figure, _, reference = name.partition(" vs ")
+        target = next((t for prefix, t in TARGETS.items() if figure.startswith(prefix)), None)
+        out.append(row(f"{figure}, {threads} thread(s)", cpu[1], "x", f"{reference} (its time / ours, CPU)", target,
+                       f"ours {times[2] * scale:.1f} {unit}; wall ratio {wall[1]:.1f}x; before ({before}) "
+                       f"{cpu[0]:.1f}x"))
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=5, help="timed rounds per row (median reported)")
@@ -215,22 +232,34 @@ def main() -> None:
     args = parser.parse_args()
     OLD.update(load(args.before, "ssm_imitation.models.selective_scan", "ssm_imitation.models.mamba",
                     "ssm_imitation.policy.executed"))
+    records = []
     for t in (200, 600):
         for dtype in (torch.float32, torch.float64):
+            err = check_scan_equal(t, dtype)
             print(f"check: scan T={t} {dtype}: output and gradients equal mambapy pscan (ZOH inputs), "
-                  f"max rel err {check_scan_equal(t, dtype):.1e}")
+                  f"max rel err {err:.1e}")
+            records.append(row(f"scan T={t} {str(dtype).removeprefix('torch.')}: output and gradients, max relative "
+                               "error", err, "", "mambapy pscan on the same ZOH inputs", None,
+                               "the bench stops where they differ beyond rtol 1e-3 (float32) or 1e-9 (float64)"))
     print(f"\nbefore = {args.before} (main before issue 16), after = this tree; ratio = reference time / ours "
           f"(wall, and process CPU time); numba threading layer (both): {numba.threading_layer()} "
           "(NUMBA_THREADING_LAYER=workqueue: the layer before 2026-12-20)")
     print(f"{'row (reference vs ours)':<62} {'thr':>3} {'reference':>11} {'before':>11} {'after':>11} "
           f"{'before wall':>7} {'CPU':>5} {'after wall':>7} {'CPU':>5}")
     for threads in args.threads:
-        _print(bench_threads(threads, args.repeats), "ms", 1e3, threads)
+        rows = bench_threads(threads, args.repeats)
+        _print(rows, "ms", 1e3, threads)
+        records += _rows(rows, "ms", 1e3, threads, args.before)
     rows, trows = bench_step(args.repeats)
     _print(rows, "us", 1e6, 1)
+    records += _rows(rows, "us", 1e6, 1, args.before)
     print()
     for name, (tr, ours), (wall,), (cpu,) in trows:
         print(f"{name:<62} {1:>3} {tr * 1e6:>9.1f}us {ours * 1e6:>9.1f}us  {wall:>6.1f}x {cpu:>5.1f}x", flush=True)
+        figure = name.partition(" vs ")[0]
+        records.append(row(f"{figure}, 1 thread", cpu, "x", "the Mamba TensorDict call (its time / the Mamba call's, "
+                           "CPU)", None, f"Transformer {tr * 1e6:.1f} us, Mamba {ours * 1e6:.1f} us; wall {wall:.1f}x"))
+    write_record("encoders", records)
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ times `--steps` control steps with the state carried, alternating the reference 
 step mode as the evaluation runs it: TensorDict in and out, Mamba's numba kernel) and the program
 from `ssm_imitation.policy.export.export_step` (plain tensors, run by torch.export's module), and
 prints the median time per step of each and their ratio. Compare rows of one run: load shows.
+Writes benchmarks/export.json (`_records.py`) with the same figures (no targets).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import statistics
 import time
 
 import torch
+from _records import row, write_record
 from hydra.utils import instantiate
 from tensordict import TensorDict
 
@@ -54,6 +56,7 @@ def main() -> None:
     args = p.parse_args()
     torch.set_num_threads(1)
     print(f"{'encoder (window w20)':24s} {'step mode':>12s} {'exported':>12s} {'ratio':>8s}")
+    records = []
     for model in args.models:
         enc = instantiate(compose([f"+model={model}", "window=w20"]).model).eval()
         step = export_step(enc).module()
@@ -65,6 +68,11 @@ def main() -> None:
             ours.append(_time_program(step, enc, args.steps))
         r, o = statistics.median(ref), statistics.median(ours)
         print(f"{type(enc).__name__:24s} {r * 1e6:10.1f}us {o * 1e6:10.1f}us {o / r:7.2f}x")
+        name = type(enc).__name__
+        records += [row(f"{name} (w20): exported step, batch 1", o * 1e6, "us", "-", None, "one thread"),
+                    row(f"{name} (w20): step mode (TensorDict), batch 1", r * 1e6, "us", "-", None, "one thread"),
+                    row(f"{name} (w20): exported step / step mode", o / r, "x", "the step mode, same process")]
+    write_record("export", records)
 
 
 if __name__ == "__main__":

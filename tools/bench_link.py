@@ -18,6 +18,11 @@ For each run folder (its `config.yaml` gives task, bilateral and evaluate settin
 4. `--trials` closed-loop trials in process and through the link (`evaluate.link=udp`, the
    same server process, the run's execution period): the outcomes side by side, and the link's
    round trip and deadline misses per trial.
+
+Writes benchmarks/link.json (`_records.py`): the round trips (target p99 < 5 ms at a 25 ms
+period, quiet and under the flood), forged datagrams answered (target 0), the probe (later replies
+finite and equal to a clean run's), and the trials' outcomes in process and through the link
+(target: the same outcome in every trial).
 """
 
 from __future__ import annotations
@@ -38,6 +43,9 @@ from omegaconf import OmegaConf
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _records import row, write_record  # noqa: E402
 
 from ssm_imitation.policy.link import (  # noqa: E402
     EPISODE_START,
@@ -152,11 +160,17 @@ def echo_floor(requests: int, period: float) -> dict:
     return latency_stats(rtt)
 
 
-def link_checks(run: Path, key_file: Path, requests: int, period: float) -> None:
+def _rtt_rows(what: str, stats: dict, target: str | None = None) -> list[dict]:
+    return [row(f"{what}: round trip {q}", stats[f"rtt_{q}_ms"], "ms", "-", target if q == "p99" else None)
+            for q in ("p50", "p99", "max")]
+
+
+def link_checks(run: Path, key_file: Path, requests: int, period: float) -> list[dict]:
+    """Steps 0-3 (printed); returns their records."""
     key = read_key_file(key_file)
     obs = observations(requests)
-    print(f"  bare UDP echo process (the machine's floor), {requests} at {period * 1e3:g} ms: "
-          f"{fmt(echo_floor(requests, period))}")
+    floor = echo_floor(requests, period)
+    print(f"  bare UDP echo process (the machine's floor), {requests} at {period * 1e3:g} ms: {fmt(floor)}")
     server = Server(run, key_file)
     client = PolicyClient("127.0.0.1", server.port, key, timeout_s=1.0)
     try:
@@ -179,8 +193,8 @@ def link_checks(run: Path, key_file: Path, requests: int, period: float) -> None
         time.sleep(0.2)
         got += [client.step(o) for o in episode[30:]]
         later = np.stack(got[30:])
-        print(f"  after the 1e20 probe: later replies finite {bool(np.isfinite(later).all())}, "
-              f"equal to a clean run {bool(np.array_equal(later, np.stack(clean[30:])))}")
+        finite, equal = bool(np.isfinite(later).all()), bool(np.array_equal(later, np.stack(clean[30:])))
+        print(f"  after the 1e20 probe: later replies finite {finite}, equal to a clean run {equal}")
     finally:
         client.close()
         summary = server.stop()
@@ -188,9 +202,18 @@ def link_checks(run: Path, key_file: Path, requests: int, period: float) -> None
     answered = int(re.search(r"answered (\d+) of", summary).group(1))
     print(f"  server: {summary.split(' INFO ')[-1]}")
     print(f"  forged datagrams answered: {answered - good} (answered {answered}, good requests {good})")
+    at = f"{requests} requests at {period * 1e3:g} ms"
+    return [*_rtt_rows(f"bare UDP echo process (the machine's floor), {at}", floor),
+            *_rtt_rows(f"{run.name} served, quiet, {at}", quiet, "< 5"),
+            *_rtt_rows(f"{run.name} served, under a flood of {n_flood} datagrams, {at}", flooded, "< 5"),
+            row("forged datagrams answered", answered - good, "datagrams", f"{n_flood} forged or junk datagrams",
+                "<= 0", f"answered {answered}, good requests {good}"),
+            row("after the 1e20 probe: later replies finite and equal to a clean run's", float(finite and equal),
+                "1 = yes", "a clean run of the same episode", ">= 1", f"finite {finite}, equal {equal}")]
 
 
-def trials(run: Path, key_file: Path, n: int, control_period: float | None = None) -> None:
+def trials(run: Path, key_file: Path, n: int, control_period: float | None = None) -> list[dict]:
+    """Step 4 (printed); returns its records."""
     from ssm_imitation import load_policy
     from ssm_imitation.evaluate.online import evaluate_online
 
@@ -233,6 +256,14 @@ def trials(run: Path, key_file: Path, n: int, control_period: float | None = Non
     per = [(s["link_rtt_p99_ms"], s["link_rtt_max_ms"], s["link_misses"]) for s in b]
     print("  per trial p99 / max ms, misses: " + "; ".join(f"{p:.2f}/{m:.2f}, {k}" for p, m, k in per))
     print(f"  server: {summary.split(' INFO ')[-1]}")
+    what = f"{run.name}, {n} trials at {period * 1e3:g} ms"
+    return [*(row(f"{what}: successes {where}", s["successes"], "trials", "-", None, _kinds(s))
+              for where, s in (("in process", here), ("through the link", linked)) if s["successes"] is not None),
+            row(f"{what}: trials with the same outcome through the link", sum(same) / n, "share of trials",
+                "the same trials in process", ">= 1"),
+            *_rtt_rows(f"{what}: link", ln),
+            row(f"{what}: replies later than the deadline ({ln['deadline_ms']:g} ms)", ln["misses"], "replies", "-",
+                None, f"in {ln['trials_with_misses']} trials; trials stopped {ln['stopped']}")]
 
 
 def _kinds(summary: dict) -> str:
@@ -248,14 +279,17 @@ def main() -> None:
     p.add_argument("--control-period", type=float, default=None, help="evaluate.control_period of the trials (s)")
     p.add_argument("--only", choices=("checks", "trials"), default=None, help="run only steps 1-3, or only step 4")
     args = p.parse_args()
+    records = []
     with tempfile.TemporaryDirectory() as tmp:
         key_file = make_key_file(Path(tmp) / "link.key")
         for i, run in enumerate(args.runs):
             print(f"{run}:")
             if i == 0 and args.only != "trials":
-                link_checks(run, key_file, args.requests, args.period)
+                records += link_checks(run, key_file, args.requests, args.period)
             if args.only != "checks":
-                trials(run, key_file, args.trials, args.control_period)
+                records += trials(run, key_file, args.trials, args.control_period)
+    shown = {str(r): r.name for r in args.runs}  # a record names run folders by their names only
+    write_record("link", records, [shown.get(a, a) for a in sys.argv[1:]])
 
 
 if __name__ == "__main__":

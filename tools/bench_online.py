@@ -9,17 +9,22 @@ trial driven by a zero-cost policy that replays the model's own commands (the sa
 without the model: the reference, same process). It prints medians: the trial wall time, its ratio to the reference trial, the
 share of the trial spent in the policy, and the policy's step time (batch 1, state carried) as a
 fraction of the control period. The machine's load shows in the numbers: compare rows of one run.
+Writes benchmarks/online.json (`_records.py`) with the same figures (no targets).
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import torch
 from hydra.utils import instantiate
 from tensordict.nn import TensorDictModuleBase
+
+from _records import row, write_record
 
 from ssm_imitation.config import compose
 from ssm_imitation.envs.factory import make_eval_env
@@ -112,6 +117,7 @@ def main() -> None:
     print(f"task {args.task}, {args.seconds:g} s simulated per trial, torch threads 1")
     print(f"{'policy':<22}{'period':>8}{'steps':>7}{'trial s':>9}{'x sim-only':>11}{'policy share':>14}"
           f"{'step ms':>9}{'step/period':>13}")
+    records = []
     for name in ([None] if args.checkpoint else args.models):
         for period in (0.1, 0.025):
             over = [f"task={args.task}", f"task.max_duration={args.seconds}", f"evaluate.control_period={period}"]
@@ -131,6 +137,17 @@ def main() -> None:
             label = type(policy).__name__
             print(f"{label:<22}{period * 1e3:>6.0f}ms{steps:>7}{wall:>9.2f}{wall / ref_wall:>11.2f}"
                   f"{share:>14.1%}{st * 1e3:>9.3f}{st / period:>13.4f}")
+            at = f"{label} at {period * 1e3:.0f} ms"
+            records += [
+                row(f"{at}: one trial ({args.seconds:g} s simulated, {steps} steps)", wall, "s", "-"),
+                row(f"{at}: the trial against the same trial without the model", wall / ref_wall, "x",
+                    "the trial replaying the model's commands (same process)"),
+                row(f"{at}: share of the trial's wall time in the policy", share, "", "the trial's wall time"),
+                row(f"{at}: policy step (batch 1, state carried)", st * 1e3, "ms", "-"),
+                row(f"{at}: policy step / control period", st / period, "", "the control period"),
+            ]
+    argv = [Path(a).name if a == args.checkpoint else a for a in sys.argv[1:]]  # a run folder by its name only
+    write_record("online", records, argv)
 
 
 if __name__ == "__main__":

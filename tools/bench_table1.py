@@ -6,17 +6,22 @@ Runs the four Table I rows (Mamba w=20, Transformer w=T, Transformer w=20, LSTM)
 tasks, `--jobs` runs at a time (one torch thread each, as `hydra/launcher=local_parallel`), and
 prints the wall time of every run, its ratio to the Mamba w=20 run of the same task, the offline
 RMSE, and the total against the 10-minute budget. Missing demonstration sets are collected first;
-that time is printed apart and not counted.
+that time is printed apart and not counted. Writes benchmarks/table1.json (`_records.py`): the
+total wall time (target <= 600 s) and each run's time.
 """
 
 from __future__ import annotations
 
 import argparse
 import multiprocessing as mp
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from datetime import datetime
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _records import row, write_record  # noqa: E402
 
 ROWS = ("mamba_w20", "transformer_full", "transformer_w20", "lstm_w20")
 TASKS = ("up_down_repetitive", "up_down_twice", "cup_placing", "case_loading")
@@ -92,6 +97,15 @@ def main() -> None:
     cpu = sum(r["cpu_s"] for r in results)
     print(f"total wall {total:.1f} s for {len(results)} runs (sum of run times {busy:.1f} s, CPU {cpu:.1f} s); "
           f"budget {BUDGET_S:.0f} s: {total / BUDGET_S:.2f}x of it")
+    over = " ".join(args.overrides) or "none"
+    records = [row(f"Table I workload: {len(results)} runs, {args.jobs} at a time", total, "s", "-",
+                   f"<= {BUDGET_S:.0f}", f"overrides {over}; sum of run times {busy:.1f} s, CPU {cpu:.1f} s")]
+    for r in results:
+        wall = r["train_s"] + r["eval_s"]
+        records.append(row(f"{r['row']} on {r['task']}: train and offline evaluation", wall, "s", "-", None,
+                           f"{r['epochs']} epochs, {wall / ref[r['task']]:.2f}x the Mamba w=20 run; "
+                           f"RMSE {r['rmse']['mean']:.3f} (rad and N*m)"))
+    write_record("table1", records)
 
 
 if __name__ == "__main__":

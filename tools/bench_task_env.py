@@ -16,7 +16,10 @@ Rows (best of `repeats`, rows interleaved, per 100 ms control period = 50 subste
                           joint impedance): collection, substeps in compiled code between the
                           trial bookkeeping (every 10 ms in the object tasks)
   ..., Python substeps    the same with `compiled_substeps=False`: every substep through Python
-Real-time factor = 0.1 s / time per period (collection needs >= 10x).
+Real-time factor = 0.1 s / time per period (collection needs >= 10x). Writes
+benchmarks/task_env.json (`_records.py`): per task every row's ratio to the raw steps (target
+<= 2x for `TaskEnv.step` under teleoperation, the collection path) and the real-time factor of
+`TaskEnv.step` under teleoperation (target >= 10x).
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ import time
 import mujoco
 import numpy as np
 from _before import BEFORE, run_script
+from _records import row, write_record
 
 from ssm_imitation.config import compose
 from ssm_imitation.control import LeaderReference, PolicyReference
@@ -109,13 +113,24 @@ def main():
     if args.before != "none":
         run_script(args.before, "bench_task_env.py", ["--periods", str(args.periods), "--repeats", str(args.repeats), "--tasks", *args.tasks])
     period = 0.1
+    records = []
     for task in args.tasks:
         rows = bench(task, args.periods, args.repeats)
         t_raw = rows[0][1]
         print(f"\n{task}: one control period = 100 ms = 50 substeps")
         print(f"{'':24s}{'ms/period':>11s}{'us/substep':>12s}{'vs raw':>8s}{'x real time':>13s}")
+        previous = None
         for name, t in rows:
             print(f"{name:24s}{t * 1e3:11.3f}{t / 50 * 1e6:12.1f}{t / t_raw:7.2f}x{period / t:12.1f}x")
+            label = f"{previous}, Python substeps" if name.startswith("...") else name
+            previous = name if not name.startswith("...") else previous
+            if name != rows[0][0]:
+                records.append(row(f"{task}: {label}", t / t_raw, "x", "raw mj_step x50 of the task's model",
+                                   "<= 2" if name == "TaskEnv.step teleop" else None, f"{t / 50 * 1e6:.1f} us per substep"))
+            if name == "TaskEnv.step teleop":
+                records.append(row(f"{task}: {label}, real-time factor", period / t, "x real time",
+                                   "the simulated 100 ms", ">= 10"))
+    write_record("task_env", records)
 
 
 if __name__ == "__main__":
