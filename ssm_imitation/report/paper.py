@@ -190,7 +190,8 @@ def table2_scene(rep: Report, runs: list[StudyRun], scene: str) -> None:
             f"On {SCENES[scene]}. Successes of {t2['trials']} test trials per training seed, the pooled rate and "
             "its 95 % interval (a bootstrap over seeds and trials, never narrower than the pooled Wilson interval). "
             "Rule: \"within interval\" when the paper's rate lies in ours. The paper ran a real CRANE-X7 on its "
-            "fixed scene; the varied scene draws, per trial, what the arm meets on contact (docs/robot-and-tasks.md, \"A benchmark that needs feedback\").",
+            "fixed scene; the varied scene draws, per trial, what the arm meets on contact (docs/robot-and-tasks.md, "
+            "\"A benchmark that needs feedback\").",
             "",
             "| model | " + " | ".join(f"{TASK_TITLES[t]}: paper | ours per seed | pooled [95 %] | verdict"
                                        for t in t2["tasks"]) + " |",
