@@ -12,7 +12,7 @@ __version__ = "0.1.0"
 
 def load_policy(path):
     """Load a trained encoder (step mode, eval) from a run folder or a checkpoint file."""
-    from ssm_imitation.train.checkpoint import load_policy as _load
+    from ssm_imitation.policy.checkpoint import load_policy as _load
 
     return _load(path)
 

@@ -115,9 +115,9 @@ def _accepted(cfg: DictConfig, run_dir: Path, choices: dict, records: dict[str, 
               key: str, stages: set, folder: Path) -> dict:
     """`run` from its collect stage on (see there)."""
     from ssm_imitation.config import resolved
-    from ssm_imitation.data.atomic import atomic_write_text
+    from ssm_imitation.files import atomic_write_text
     from ssm_imitation.report import update_metrics
-    from ssm_imitation.train import load_policy
+    from ssm_imitation.policy.checkpoint import load_policy
     from ssm_imitation.train.trainer import check_lengths
 
     seed = int(cfg.seed)
@@ -153,7 +153,7 @@ def _in_use(run_dir: Path, who: str) -> ConfigError:
 
 def _check_free(run_dir: Path) -> None:
     """ConfigError if another app holds `run_dir` now (nothing is created or written)."""
-    from ssm_imitation.data.lock import lock_holder
+    from ssm_imitation.files import lock_holder
 
     holder = lock_holder(run_dir / RUN_LOCK)
     if holder is not None:
@@ -163,7 +163,7 @@ def _check_free(run_dir: Path) -> None:
 def _holding(run_dir: Path):
     """The lock of `run_dir` (`RUN_LOCK`), held for a `with` block; ConfigError if another app
     holds it (a second job into one folder would train and log every epoch twice)."""
-    from ssm_imitation.data.lock import LockHeld, hold_lock
+    from ssm_imitation.files import LockHeld, hold_lock
 
     run_dir.mkdir(parents=True, exist_ok=True)
     try:
@@ -254,8 +254,8 @@ def _user_errors() -> tuple[type[BaseException], ...]:
     import torch
 
     from ssm_imitation.data import DatasetError
-    from ssm_imitation.policy.link import LinkError
-    from ssm_imitation.train import CheckpointError
+    from ssm_imitation.policy.udp_link import LinkError
+    from ssm_imitation.policy.checkpoint import CheckpointError
 
     return CheckpointError, DatasetError, LinkError, MemoryError, torch.OutOfMemoryError
 

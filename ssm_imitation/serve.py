@@ -13,7 +13,7 @@ It prints `serving <run> on HOST:PORT` (the bound port, useful with --port 0) an
 --max-requests datagrams, --idle-timeout seconds without one, or Ctrl-C; on exit it logs every
 rejection reason's count.
 
-The wire format, the signing and the session rules are `ssm_imitation.policy.link` (README,
+The wire format, the signing and the session rules are `ssm_imitation.policy.udp_link` (README,
 "The control-PC link"): 116-byte datagrams each way, HMAC-SHA256 with the key of --key-file, a
 session id per episode (its start time) and strictly increasing sequence numbers, one session at a
 time, an observation outside the robot's physical envelope rejected without stepping, and every
@@ -41,10 +41,10 @@ from pathlib import Path
 
 import torch
 
-from ssm_imitation import load_policy
+from ssm_imitation.policy.checkpoint import load_policy
 from ssm_imitation.keys import POS, TORQUE
 from ssm_imitation.policy import execution_period, make_policy
-from ssm_imitation.policy.link import (
+from ssm_imitation.policy.udp_link import (
     DATAGRAM_SIZE,
     EPISODE_START,
     SESSION_TIMEOUT_S,
@@ -65,7 +65,7 @@ __all__ = ["DATAGRAM_SIZE", "EPISODE_START", "PolicyClient", "PolicyServer", "ma
 
 def run_config(run: str | Path) -> dict:
     """The resolved config a run folder or checkpoint records (one checkpoint read)."""
-    from ssm_imitation.train.checkpoint import read_checkpoint
+    from ssm_imitation.policy.checkpoint import read_checkpoint
 
     return read_checkpoint(run)[1]
 
@@ -127,7 +127,7 @@ def _port(text: str) -> int:
 
 def export(run: str | Path, out: str | Path, batch: int = 1) -> Path:
     """Write the run's step program to `out` (.pt2) and its `program_info` to `out` with .json."""
-    from ssm_imitation.data.atomic import atomic_path, atomic_write_json
+    from ssm_imitation.files import atomic_path, atomic_write_json
     from ssm_imitation.policy.export import export_step, program_info
 
     encoder = load_policy(run)

@@ -58,7 +58,7 @@ def test_study_runs_of_the_same_training_train_once(data_root, tmp_path):
     """In a study, a run whose train key a finished sibling already trained (they differ only in
     evaluation, here the LPF) takes that training instead of training again: the same weights, and
     metrics.json says where they came from; a run of another training trains its own."""
-    from ssm_imitation.train import load_policy
+    from ssm_imitation.policy.checkpoint import load_policy
 
     base = ["+model=lstm", f"data.root={data_root}", *TINY]
     first = run(compose(base), tmp_path / "a", {"model": "lstm"}, share_from=tmp_path)
@@ -127,7 +127,7 @@ def test_a_rejected_rerun_leaves_the_folders_records_as_they_were(finished_run, 
 
 
 def test_evaluating_a_folder_without_a_checkpoint_writes_no_record(data_root, tmp_path):
-    from ssm_imitation.train import CheckpointError
+    from ssm_imitation.policy.checkpoint import CheckpointError
 
     cfg = compose(["+model=lstm", f"data.root={data_root}", *TINY, "stages=[evaluate_offline,report]"])
     (tmp_path / "run").mkdir()

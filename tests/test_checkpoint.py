@@ -16,9 +16,8 @@ from safetensors.torch import load_file, safe_open, save_file
 
 from ssm_imitation import load_policy
 from ssm_imitation.config import compose, resolved
-from ssm_imitation.train import CheckpointError
-from ssm_imitation.train import checkpoint as ckpt
-from ssm_imitation.train.checkpoint import MODEL_FILE, build_model, read_checkpoint, save_checkpoint
+from ssm_imitation.policy import checkpoint as ckpt
+from ssm_imitation.policy.checkpoint import MODEL_FILE, CheckpointError, build_model, read_checkpoint, save_checkpoint
 
 ROOT = Path(__file__).resolve().parent.parent
 

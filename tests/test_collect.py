@@ -216,7 +216,7 @@ def test_the_operator_never_reads_the_true_object_pose(monkeypatch):
     only through `touch()` at a felt contact, corrects, and succeeds."""
     import inspect
 
-    from ssm_imitation.envs.base import TaskEnv
+    from ssm_imitation.envs.task_env import TaskEnv
     from ssm_imitation.teleop.session import Teleoperation
 
     cfg = compose(["task=case_loading", "collect.pictures=false"])

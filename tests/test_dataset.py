@@ -31,7 +31,7 @@ from ssm_imitation.data import (
     action_from,
     observation_from,
 )
-from ssm_imitation.data.atomic import atomic_write_json, remove_stale_tmp, tmp_sibling
+from ssm_imitation.files import atomic_write_json, remove_stale_tmp, tmp_sibling
 from ssm_imitation.data.robomimic import export_robomimic
 from ssm_imitation.data.robomimic import main as export_main
 from ssm_imitation.keys import (

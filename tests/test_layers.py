@@ -12,7 +12,7 @@ PACKAGE = Path(__file__).resolve().parent.parent / "ssm_imitation"
 APPS = {"__main__", "collect", "serve"}
 # rank of each top-level part: a module may import from its own rank and those below
 RANKS = {
-    **dict.fromkeys(("keys", "config", "config_schema", "seeding", "simulation", "task_files", "errors", "study"), 0),
+    **dict.fromkeys(("keys", "config", "config_schema", "seeding", "mujoco_raw", "files", "task_files", "errors", "study"), 0),
     **dict.fromkeys(("models", "control", "robot"), 1),
     **dict.fromkeys(("policy", "envs", "data", "report"), 2),
     **dict.fromkeys(("teleop", "train", "evaluate", "warmup"), 3),

@@ -16,12 +16,12 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModuleBase
 
 from ssm_imitation.config import compose
-from ssm_imitation.evaluate.link import LinkPolicy, local_server
+from ssm_imitation.evaluate.control_pc import LinkPolicy, local_server
 from ssm_imitation.evaluate.online import evaluate_online
 from ssm_imitation.envs.factory import make_policy_env
 from ssm_imitation.keys import ACTION, FOLLOWER, IS_INIT, LINK_LOST, OBSERVATION, POS
 from ssm_imitation.policy import make_policy
-from ssm_imitation.policy.link import PolicyClient, make_key_file
+from ssm_imitation.policy.udp_link import PolicyClient, make_key_file
 
 KEY = bytes(range(32))
 

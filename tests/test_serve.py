@@ -24,7 +24,7 @@ from torchrl.envs.utils import step_mdp
 from ssm_imitation import load_policy
 from ssm_imitation.config import compose, resolved
 from ssm_imitation.keys import ACTION, IS_INIT, NEXT, OBSERVATION
-from ssm_imitation.policy.link import (
+from ssm_imitation.policy.udp_link import (
     DATAGRAM_SIZE,
     EPISODE_START,
     HELD,
@@ -46,7 +46,7 @@ from ssm_imitation.policy.link import (
 )
 from ssm_imitation.robot.limits import reference_envelope
 from ssm_imitation.serve import make_server
-from ssm_imitation.train.checkpoint import MODEL_FILE, build_model, save_checkpoint
+from ssm_imitation.policy.checkpoint import MODEL_FILE, build_model, save_checkpoint
 
 STEPS = 30
 KEY = bytes(range(32))

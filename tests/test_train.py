@@ -14,10 +14,11 @@ from ssm_imitation.data.batching import make_batch
 from ssm_imitation.evaluate.offline import evaluate_offline
 from ssm_imitation.keys import ACTION, IS_INIT, LEADER, OBSERVATION, POS, TORQUE
 from ssm_imitation.models.sequence import eval_pass
-from ssm_imitation.train import CheckpointError, train, train_key
+from ssm_imitation.policy.checkpoint import MODEL_FILE, CheckpointError
+from ssm_imitation.train import train, train_key
 from ssm_imitation.train import objective as objective_mod
 from ssm_imitation.train import trainer as trainer_mod
-from ssm_imitation.train.checkpoint import MODEL_FILE, TRAIN_STATE_FILE, load_train_state
+from ssm_imitation.train.checkpoint import TRAIN_STATE_FILE, load_train_state
 from ssm_imitation.train.trainer import normalization_stats, split_train_val
 
 LENGTHS = [30, 34, 38, 30, 42, 36, 31, 40]  # model steps per synthetic demo

@@ -47,7 +47,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _records import row, write_record  # noqa: E402
 
-from ssm_imitation.policy.link import (  # noqa: E402
+from ssm_imitation.policy.udp_link import (  # noqa: E402
     EPISODE_START,
     KIND_REQUEST,
     PolicyClient,

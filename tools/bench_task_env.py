@@ -35,7 +35,7 @@ from _records import row, write_record
 from ssm_imitation.config import compose
 from ssm_imitation.control import LeaderReference, PolicyReference
 from ssm_imitation.envs import make_env
-from ssm_imitation.envs.base import TaskEnv
+from ssm_imitation.envs.task_env import TaskEnv
 from ssm_imitation.robot import LeaderArm
 
 

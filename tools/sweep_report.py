@@ -19,7 +19,7 @@ from pathlib import Path
 from omegaconf import OmegaConf
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from ssm_imitation.data.atomic import atomic_write_text  # noqa: E402
+from ssm_imitation.files import atomic_write_text  # noqa: E402
 
 
 # Overrides already in a row's label or its column, or not naming a row at all.

@@ -14,9 +14,9 @@ hf_cutoff_hz: 2.0      # smoothness: arm-joint motion above this frequency (Hz, 
 stability_every: 10    # loop gains (summary.json "stability"): probed at every this many steps of the first 2 test demos; null = none
 video: false           # also write an MP4 of the first trial, one frame per control period (offscreen, MUJOCO_GL=egl)
 video_camera: sideview # robosuite camera of the video (frontview, agentview, sideview, birdview)
-# --- the control-PC link (evaluate/link.py): the evaluation plays the control PC
+# --- the control-PC link (evaluate/control_pc.py): the evaluation plays the control PC
 link: inprocess        # inprocess: the policy runs in this process; udp: every control period the follower's observation
-                       # goes to a served policy (ssm_imitation.policy.link) and its reply is the reference
+                       # goes to a served policy (ssm_imitation.policy.udp_link) and its reply is the reference
 link_address: null     # with link=udp: "host:port" of a running `python -m ssm_imitation.serve`; null = the evaluation
                        # serves the policy itself, in a thread, on a free loopback port
 link_key_file: null    # the link's key file (python -m ssm_imitation.serve --make-key FILE); null with link_address

@@ -8,7 +8,7 @@ scene: ${scene.case_loading}     # this task's section of the scene group (conf/
 # Closed-loop metrics of the task (ssm_imitation.evaluate.online):
 trajectory_reference: false  # compare each trial's follower with the nearest test demonstration (rad RMS)
 stop_after_cycles: null       # check that the arm completes this many up-down cycles and then stays still; null = no check
-# Layout, in the robot base frame (x forward, y left) on the table top (m); see ssm_imitation/envs/base.py.
+# Layout, in the robot base frame (x forward, y left) on the table top (m); see ssm_imitation/envs/task_env.py.
 # Box and case have their long side along x; the case is fixed to the table.
 object_pos: [0.26, 0.10]  # nominal centre of the box's bottom face (m)
 case_pos: [0.26, -0.10]   # centre of the case's underside (m); inner 22 x 5 cm, 5 cm deep (tasks/case_loading/case.xml)

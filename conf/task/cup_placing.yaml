@@ -8,7 +8,7 @@ scene: ${scene.cup_placing}     # this task's section of the scene group (conf/s
 # Closed-loop metrics of the task (ssm_imitation.evaluate.online):
 trajectory_reference: false  # compare each trial's follower with the nearest test demonstration (rad RMS)
 stop_after_cycles: null       # check that the arm completes this many up-down cycles and then stays still; null = no check
-# Layout, in the robot base frame (x forward, y left) on the table top (m); see ssm_imitation/envs/base.py.
+# Layout, in the robot base frame (x forward, y left) on the table top (m); see ssm_imitation/envs/task_env.py.
 object_pos: [0.27, 0.10]  # nominal centre of the cup's bottom (m)
 target_pos: [0.27, -0.10] # centre of the 12 cm target square (m)
 # Success: cup centre over the square, resting, upright, released.

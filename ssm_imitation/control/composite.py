@@ -40,7 +40,7 @@ from robosuite.controllers.composite.composite_controller import CompositeContro
 from ssm_imitation.control.bilateral import ArmBinding, BilateralLaw, BilateralParams
 from ssm_imitation.control.reference import LeaderReference, PolicyReference
 from ssm_imitation.keys import FOLLOWER, LEADER, N_AXES, POS, TORQUE, VEL
-from ssm_imitation.simulation import addresses, raw_data, raw_model
+from ssm_imitation.mujoco_raw import addresses, raw_data, raw_model
 
 NAME = "BILATERAL"
 PART = "right"

@@ -5,7 +5,7 @@ bookkeeping, every substep of teleoperation is the same arithmetic: both arms' `
 bilateral law, the operator's joint impedance, both arms' `mj_step2`; under a policy, the
 follower's step1, the held or interpolated reference, the law and its step2. `teleop_substeps`
 and `policy_substeps` run such a run in one numba call, calling MuJoCo's C functions
-(`ssm_imitation.simulation.call_step`) in the order and with the operations of the Python path,
+(`ssm_imitation.mujoco_raw.call_step`) in the order and with the operations of the Python path,
 so results are bit-identical to it.
 
 The kernels copy arrays element by element, never by slice assignment: a slice assignment brings
@@ -18,7 +18,7 @@ from __future__ import annotations
 from numba import njit
 
 from ssm_imitation.control.bilateral import policy_step, teleop_step
-from ssm_imitation.simulation import call_step
+from ssm_imitation.mujoco_raw import call_step
 
 
 @njit(cache=True)

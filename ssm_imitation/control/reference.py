@@ -10,7 +10,7 @@ import numpy as np
 from ssm_imitation.control.bilateral import ArmBinding, BilateralLaw
 from ssm_imitation.control.lockstep import policy_substeps, teleop_substeps
 from ssm_imitation.keys import N_AXES
-from ssm_imitation.simulation import addresses, step_functions
+from ssm_imitation.mujoco_raw import addresses, step_functions
 
 
 class Leader(Protocol):

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ssm_imitation.data.atomic import atomic_path
+from ssm_imitation.files import atomic_path
 from ssm_imitation.data.store import Demos, load_demos
 from ssm_imitation.keys import ACTION, ACTION_SIGNALS, FOLLOWER, LEADER, N_AXES, OBJECTS, OBSERVATION
 

@@ -41,10 +41,10 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from ssm_imitation.data.atomic import atomic_path
+from ssm_imitation.files import atomic_path
 from ssm_imitation.data.schema import DatasetError
 from ssm_imitation.data.store import Demos, load_demos
-from ssm_imitation.envs.base import signal_obs_name
+from ssm_imitation.envs.task_env import signal_obs_name
 from ssm_imitation.keys import ACTION, FOLLOWER, OBJECTS, SIGNALS, SIM_STATE
 
 ROBOSUITE_ENV_TYPE = 1  # robomimic's EnvType.ROBOSUITE_TYPE

@@ -40,8 +40,8 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict, TensorDictBase
 
-from ssm_imitation.data.atomic import atomic_path, atomic_write_json, remove_stale_tmp
-from ssm_imitation.data.lock import LockHeld, hold_lock
+from ssm_imitation.files import atomic_path, atomic_write_json, remove_stale_tmp
+from ssm_imitation.files import LockHeld, hold_lock
 from ssm_imitation.data.schema import (
     SCHEMA_VERSION,
     DatasetError,

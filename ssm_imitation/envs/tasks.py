@@ -10,7 +10,7 @@ import numpy as np
 from robosuite.models.objects import MujocoXMLObject
 from robosuite.utils.mjcf_utils import array_to_string
 
-from ssm_imitation.envs.base import RESTING_TOLERANCE, TaskEnv
+from ssm_imitation.envs.task_env import RESTING_TOLERANCE, TaskEnv
 from ssm_imitation.task_files import task_asset
 
 OBJECT_KEYS = (*TaskEnv.required_keys, "object_pos", "tilt_limit", "release_angle")  # object tasks' config

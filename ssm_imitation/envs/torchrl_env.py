@@ -24,7 +24,7 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from ssm_imitation import keys
-from ssm_imitation.envs.base import TaskEnv, pose_obs_name, signal_obs_name
+from ssm_imitation.envs.task_env import TaskEnv, pose_obs_name, signal_obs_name
 
 
 class TaskTorchRLEnv(EnvBase):

@@ -9,7 +9,7 @@ runs a 100 ms model "4x speed"). Trials run through the TorchRL wrapper with `en
 each with its own state; a finished sub-env is no longer stepped).
 
 With `evaluate.link=udp` the policy is served over the control-PC link and the evaluation plays
-the control PC (`ssm_imitation.evaluate.link`): deadlines, held references, trials stopped by a lost
+the control PC (`ssm_imitation.evaluate.control_pc`): deadlines, held references, trials stopped by a lost
 link (failure kind "link_lost"), and the round trip and misses of each trial in the records.
 
 Trial seeds come from `seeding.derive_seed(seed, "evaluate_online", task, trial)`, a stream
@@ -32,7 +32,7 @@ from omegaconf import DictConfig
 from tensordict.nn import TensorDictModuleBase
 from tqdm import tqdm
 
-from ssm_imitation.data.atomic import atomic_write_json, atomic_write_text
+from ssm_imitation.files import atomic_write_json, atomic_write_text
 from ssm_imitation.envs.factory import make_eval_env
 from ssm_imitation.evaluate import metrics as M
 from ssm_imitation.evaluate.online_report import (
@@ -45,10 +45,10 @@ from ssm_imitation.evaluate.online_report import (
 )
 from ssm_imitation.envs.detect import PHASES
 from ssm_imitation.evaluate.envelope import Envelope, channel_names
-from ssm_imitation.evaluate.link import LINK_LOST, LinkPolicy, link_key, local_server, parse_address, rollout
+from ssm_imitation.evaluate.control_pc import LINK_LOST, LinkPolicy, link_key, local_server, parse_address, rollout
 from ssm_imitation.keys import ACTION, DONE, FOLLOWER, LEADER, N_AXES, NEXT, OBJECTS, OBSERVATION, POS
 from ssm_imitation.policy import execution_period, make_policy, policy_primers
-from ssm_imitation.policy.link import PolicyClient, latency_stats, observation_envelope, session_mark_file
+from ssm_imitation.policy.udp_link import PolicyClient, latency_stats, observation_envelope, session_mark_file
 from ssm_imitation.seeding import derive_seed
 
 log = logging.getLogger(__name__)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ssm_imitation.data.atomic import atomic_path, atomic_write_json, atomic_write_text
+from ssm_imitation.files import atomic_path, atomic_write_json, atomic_write_text
 from ssm_imitation.evaluate.metrics import FAILURE_KINDS
 
 AXIS_NAMES = ("J1", "J2", "J3", "J4", "J5", "J6", "J7", "grip")

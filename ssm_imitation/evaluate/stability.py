@@ -202,7 +202,7 @@ def plot_loop_gains(path, runs: dict[str, dict]) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ssm_imitation.data.atomic import atomic_path
+    from ssm_imitation.files import atomic_path
 
     fig, axes = plt.subplots(1, 3, figsize=(15, 3.8))
     for (label, g), colour in zip(runs.items(), plt.cm.tab10.colors):
@@ -233,7 +233,7 @@ def main(argv: list[str] | None = None) -> None:
 
     from omegaconf import OmegaConf
 
-    from ssm_imitation import load_policy
+    from ssm_imitation.policy.checkpoint import load_policy
     from ssm_imitation.data import demo_folder, load_demos
     from ssm_imitation.policy import execution_period, make_policy
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ssm_imitation.data.atomic import atomic_write_json, atomic_write_text
+from ssm_imitation.files import atomic_write_json, atomic_write_text
 
 METRICS_FILE = "metrics.json"
 REPORT_FILE = "report.md"

@@ -15,7 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ssm_imitation.data.atomic import atomic_path  # noqa: E402
+from ssm_imitation.files import atomic_path  # noqa: E402
 from ssm_imitation.keys import N_AXES  # noqa: E402
 
 AXIS_NAMES = [f"joint {i}" for i in range(1, N_AXES)] + ["gripper"]

@@ -21,7 +21,7 @@ import subprocess
 from datetime import datetime, timezone
 from pathlib import Path
 
-from ssm_imitation.data.atomic import atomic_path, atomic_write_text
+from ssm_imitation.files import atomic_path, atomic_write_text
 
 PAGES = {"paper": "paper.md", "select": "selection.md"}  # study name -> the page (and report) it writes
 FIGURES = "figures"

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ssm_imitation.data.atomic import atomic_path, atomic_write_text
+from ssm_imitation.files import atomic_path, atomic_write_text
 from ssm_imitation.report.stats import mean_std, seed_bootstrap_interval
 from ssm_imitation.report.study_runs import StudyRun, load_runs
 

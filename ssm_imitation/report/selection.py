@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ssm_imitation.data.atomic import atomic_write_text
+from ssm_imitation.files import atomic_write_text
 from ssm_imitation.report.study_runs import StudyRun, load_runs
 
 ENCODERS = ("mamba", "lstm", "transformer_full", "transformer_w20", "bi_act", "mamba_paper")

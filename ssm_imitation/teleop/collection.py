@@ -73,7 +73,7 @@ def collect(task_cfg: DictConfig, collect_cfg: DictConfig, bilateral_cfg: DictCo
     from tqdm import tqdm
 
     from ssm_imitation.data import EpisodeWriter, collection_meta, finalize, is_finalized, load_demos
-    from ssm_imitation.data.atomic import atomic_write_json
+    from ssm_imitation.files import atomic_write_json
     from ssm_imitation.teleop.pictures import SIGNALS_PNG, save_pictures
     from ssm_imitation.teleop.session import SIM_DT, Teleoperation
 

@@ -59,7 +59,7 @@ def render_stills(session, meta: dict, path: Path, size: tuple[int, int] = (360,
     import matplotlib.pyplot as plt
     import mujoco
 
-    from ssm_imitation.simulation import raw_data, raw_model
+    from ssm_imitation.mujoco_raw import raw_data, raw_model
     from ssm_imitation.teleop.session import BASE_BODY
 
     names = [s.name for s in session.plan.segments]
@@ -107,7 +107,7 @@ def save_pictures(demos, session) -> list[Path]:
     imported) the stills are skipped with a warning; the signal plot is always made."""
     import mujoco
 
-    from ssm_imitation.data.atomic import atomic_path
+    from ssm_imitation.files import atomic_path
 
     out = []
     for name, make in ((SIGNALS_PNG, lambda p: plot_signals(demos, p)),

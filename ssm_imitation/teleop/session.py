@@ -39,7 +39,7 @@ from ssm_imitation.keys import (
     TRUNCATED,
 )
 from ssm_imitation.seeding import derive_seed, numpy_rng
-from ssm_imitation.simulation import raw_model
+from ssm_imitation.mujoco_raw import raw_model
 
 log = logging.getLogger("ssm_imitation.collect")
 SIM_DT = SIM_DT_S  # s, MuJoCo step = controller period (checked against the env's model)

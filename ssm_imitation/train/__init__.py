@@ -1,6 +1,6 @@
-"""Offline behaviour-cloning trainer and checkpoints (`train`, `load_policy`)."""
+"""Offline behaviour-cloning trainer (`train`) and its resumable state; checkpoints are
+`ssm_imitation.policy.checkpoint`'s."""
 
-from ssm_imitation.train.checkpoint import CheckpointError, load_policy
 from ssm_imitation.train.trainer import TrainResult, train, train_key
 
-__all__ = ["CheckpointError", "TrainResult", "load_policy", "train", "train_key"]
+__all__ = ["TrainResult", "train", "train_key"]

@@ -32,21 +32,14 @@ from omegaconf import DictConfig, OmegaConf
 from tqdm.auto import tqdm
 
 from ssm_imitation.config import ConfigError
-from ssm_imitation.data.atomic import atomic_write_text
+from ssm_imitation.files import atomic_write_text
 from ssm_imitation.data.batching import make_batch
 from ssm_imitation.data.store import collection_identity
 from ssm_imitation.keys import ACTION, EPISODE, OBSERVATION
 from ssm_imitation.models.sequence import final_state, run_sequence
 from ssm_imitation.seeding import derive_seed, numpy_rng
-from ssm_imitation.train.checkpoint import (
-    MODEL_FILE,
-    TRAIN_STATE_FILE,
-    build_model,
-    check_train_state,
-    load_train_state,
-    save_checkpoint,
-    save_train_state,
-)
+from ssm_imitation.policy.checkpoint import MODEL_FILE, build_model, save_checkpoint
+from ssm_imitation.train.checkpoint import TRAIN_STATE_FILE, check_train_state, load_train_state, save_train_state
 from ssm_imitation.train.device import resolve_device
 from ssm_imitation.train.objective import (
     ARM_ANGLES,

@@ -2,7 +2,7 @@
 the control PC.
 
 Every control period `LinkPolicy` sends the follower's observation to a served policy
-(`ssm_imitation.policy.link`) and uses the reply as the reference. A reply later than the deadline
+(`ssm_imitation.policy.udp_link`) and uses the reply as the reference. A reply later than the deadline
 (`evaluate.link_deadline` x the control period, wall time; the simulation waits meanwhile) leaves the
 last reference held; `evaluate.link_max_misses` consecutive misses stop the trial safely: the
 reference becomes the follower's measured angles with the last commanded torques (the arm holds
@@ -25,7 +25,7 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import step_mdp
 
 from ssm_imitation.keys import ACTION, DONE, IS_INIT, LINK_LOST, N_AXES, NEXT, OBSERVATION
-from ssm_imitation.policy.link import KEY_BYTES, PolicyClient, PolicyServer, latency_stats, read_key_file
+from ssm_imitation.policy.udp_link import KEY_BYTES, PolicyClient, PolicyServer, latency_stats, read_key_file
 
 __all__ = ["LINK_LOST", "LinkPolicy", "link_key", "local_server", "parse_address", "rollout"]
 

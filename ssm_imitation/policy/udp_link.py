@@ -54,7 +54,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from ssm_imitation.data.atomic import atomic_write_text, tmp_sibling
+from ssm_imitation.files import atomic_write_text, tmp_sibling
 from ssm_imitation.keys import ACTION, IS_INIT, NEXT, OBSERVATION, POS, SIGNALS, TORQUE, VEL
 
 log = logging.getLogger(__name__)

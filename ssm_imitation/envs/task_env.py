@@ -34,7 +34,7 @@ from ssm_imitation.envs import detect
 from ssm_imitation.envs.scene import Scene, sample_scene, scene_ranges
 from ssm_imitation.robot.crane_x7 import TABLE_HEIGHT as TABLE_TOP_Z  # world height of the table top (m)
 from ssm_imitation.robot.crane_x7 import CraneX7Gripper
-from ssm_imitation.simulation import raw_data, raw_model
+from ssm_imitation.mujoco_raw import raw_data, raw_model
 
 GRIPPER = CraneX7Gripper.__name__  # the one supported pairing: ROBOT with GRIPPER under CONTROLLER
 
