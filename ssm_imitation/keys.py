@@ -1,6 +1,6 @@
 """Every TensorDict key name and signal constant of the project, in one place.
 
-The layout (README, "Demonstrations"): a demonstration set is one flat TensorDict (all steps of all
+The layout (docs/demonstrations.md): a demonstration set is one flat TensorDict (all steps of all
 episodes concatenated), each step holding the follower and leader responses of the 8 axes.
 """
 

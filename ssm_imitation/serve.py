@@ -13,8 +13,7 @@ It prints `serving <run> on HOST:PORT` (the bound port, useful with --port 0) an
 --max-requests datagrams, --idle-timeout seconds without one, or Ctrl-C; on exit it logs every
 rejection reason's count.
 
-The wire format, the signing and the session rules are `ssm_imitation.policy.udp_link` (README,
-"The control-PC link"): 116-byte datagrams each way, HMAC-SHA256 with the key of --key-file, a
+The wire format, the signing and the session rules are `ssm_imitation.policy.udp_link` (docs/link.md): 116-byte datagrams each way, HMAC-SHA256 with the key of --key-file, a
 session id per episode (its start time) and strictly increasing sequence numbers, one session at a
 time, an observation outside the robot's physical envelope rejected without stepping, and every
 reply held to the robot's joint ranges and torque limits. The newest session start of the key is

@@ -1,5 +1,5 @@
 # @package _global_
-# The paper, reproduced (README, "The paper, reproduced"): every analysis over the training seeds
+# The paper, reproduced (docs/configuration.md, "Studies"): every analysis over the training seeds
 # sweep_scale.seeds (0, 1, 2; scale=quick: 0), then `python -m ssm_imitation.report multirun/paper`
 # writes multirun/paper/report/paper.md beside the paper's numbers. The blocks:
 # - Table II (table2_*: the blind baselines, the selected rows, the paper's rows; +experiment=table2

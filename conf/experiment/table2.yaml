@@ -1,5 +1,5 @@
 # @package _global_
-# Paper Table II over training seeds (README, "Closed-loop success"): closed-loop success over 20
+# Paper Table II over training seeds (docs/results/paper.md): closed-loop success over 20
 # test trials on cup placing and case loading, per training seed (train.seed, sweep_scale.seeds:
 # 0, 1, 2), for the paper's configurations (rows table2_row/mamba_w20, mamba_w20_4x,
 # transformer_full_lpf, transformer_w20_lpf; and LSTM), the configurations the selection protocol

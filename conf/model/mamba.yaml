@@ -1,6 +1,6 @@
 # Mamba motion encoder (paper section III): linear 16 -> d_model, n_blocks Mamba blocks,
 # 3 output linear layers; selective SSM with a low-dimensional state. The configuration the
-# selection protocol chose (+experiment=select, README "Closed-loop robustness"): the paper's
+# selection protocol chose (+experiment=select, docs/findings.md): the paper's
 # (model=mamba_paper) at twice its width (d_model 32) without the output dropout, no robustness
 # measure (robust=none).
 _target_: ssm_imitation.models.Mamba
@@ -17,6 +17,6 @@ dt_rank: auto      # rank of the delta projection (auto = ceil(d_model / 16))
 a_init: ${a_init}  # A initialisation and whether it is learned (conf/a_init)
 scan: auto         # sequence-mode selective scan: numba (CPU), torch (chunked, any device), auto (numba on the CPU, torch on a GPU)
 # +model.skips=false: a diagnostic without the blocks' residual and D skip (their linear paths from
-# input to output; README, "Closed-loop robustness"); absent = true
+# input to output; docs/findings.md); absent = true
 chunk: ${objective.chunk}                    # periods predicted per step (conf/objective)
 ensemble_decay: ${objective.ensemble_decay}  # temporal ensembling weight of the executed command

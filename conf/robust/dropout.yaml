@@ -1,5 +1,5 @@
 # @package _global_
-# Closed-loop robustness measures, the same for every encoder (README, "Closed-loop robustness"):
+# Closed-loop robustness measures, the same for every encoder (docs/configuration.md, "Closed-loop robustness measures"):
 #   train.robust.input_noise_std  std of Gaussian noise on the normalised inputs in training passes
 #                                 (not in validation, not at execution); 0 = off
 #   train.robust.channel_dropout  chance that an input channel is hidden (set to the demos' mean) for

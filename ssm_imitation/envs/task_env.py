@@ -502,7 +502,7 @@ class TaskEnv(ManipulationEnv):
         """What the hand holding the item feels of the target fixture now: the sum of the unit sides
         ([x, y], world) of the walls or rims the item touches (zero: none), and whether it rests on
         the fixture's floor. The operator's cue (teleop.operator); the follower's torques show the
-        same contact (README, "What the operator knows")."""
+        same contact (docs/demonstrations.md, "Collection")."""
         if self.item is None:
             return np.zeros(2), False
         sides = [self._fixture_parts[g] for g in self._item_contacts()[2]]

@@ -1,5 +1,5 @@
 # @package _global_
-# Table II row: transformer full, the configuration the selection protocol chose (+experiment=select; README,
+# Table II row: transformer full, the configuration the selection protocol chose (+experiment=select; docs/results/selection.md
 # "Closed-loop robustness"): d_model 64, dropout 0, robust=all, with the paper's 0.3 s low-pass (as in the selection).
 defaults:
   - /model: transformer

@@ -27,7 +27,7 @@ template: |-
   evaluate.lpf_tau=null               low-pass time constant on the policy output (s; null = off)
   evaluate.video=true                 write (and log) a video of the first closed-loop trial
   logger=csv                          metrics through TorchRL's loggers: csv, tensorboard, wandb, mlflow
-  scale=quick                         a smoke run (5 demos, 10 epochs, 2 trials)
+  scale=quick                         a smoke run (5 demos, 5 epochs, 1 trial)
   +experiment=paper                   the paper's studies (with --multirun): paper, table2, select
   hydra.run.dir=RUN                   resume an interrupted run, or add stages to a finished one
 
