@@ -1,6 +1,7 @@
 # @package _global_
 # Smoke-run scale (`scale=quick`): 5 demos (3 train, 2 test, so a std), 5 epochs, 1 closed-loop
-# trial, loop gains probed at a twentieth of the steps. Everything still runs for real; about half a
+# trial, the loop's channel gains probed at the first step of each test demo and its spectral radius
+only where a demo is longer than 200 steps. Everything still runs for real; about half a
 # minute with cached demos.
 collect:
   n_demos: 5
@@ -9,7 +10,7 @@ train:
   epochs: 5
 evaluate:
   trials: 1
-  stability_every: 80  # loop-gain probes every 8 s of demo (a whole-episode Transformer's radius takes ~10 s)
+  stability_every: 200  # loop-gain probes every 20 s of demo (a whole-episode Transformer's radius takes ~10 s)
 sweep_scale:
   seeds: [0]   # one training seed in the studies
   scenes: [varied]  # Table II on the default scene only

@@ -80,8 +80,9 @@ def details_table(summary: dict) -> str:
         rows.append(("furthest phase reached (trials)", ", ".join(f"{k} {v}" for k, v in summary["phases"].items() if v)))
     if summary.get("stability"):
         st = summary["stability"]
-        rows.append(("closed-loop spectral radius, median / 90th percentile (share of probes > 1)",
-                     f"{st['spectral_radius_median']:.3f} / {st['spectral_radius_p90']:.3f} ({st['share_unstable']:.0%})"))
+        if st.get("spectral_radius_median") is not None:
+            rows.append(("closed-loop spectral radius, median / 90th percentile (share of probes > 1)",
+                         f"{st['spectral_radius_median']:.3f} / {st['spectral_radius_p90']:.3f} ({st['share_unstable']:.0%})"))
         rows.append(("largest loop gain through an angle / torque channel",
                      f"{st['angle_gain_max_axis']:.2f} / {st['torque_gain_max_axis']:.2f}"))
     if "left_envelope" in summary:

@@ -177,8 +177,8 @@ def _radius_at(policy, encoder, base, keys, h_obs, state_eps, dense_max: int = D
 def loop_gains(policy, encoder, episodes: list[np.ndarray], eps: float = EPS, every: int = 10) -> dict:
     """The loop gains along `episodes` (test-demo inputs [T_i, 16]): the median channel gains of the
     angle and torque channels at every `every`-th step, and the closed loop's spectral radius at
-    `radius_steps` of them (median, 90th percentile, share of probed steps above 1; the trace over
-    the first demo)."""
+    `radius_steps` of them (median, 90th percentile, share of probed steps above 1, None where no step
+    was probed: demos shorter than `every`; the trace over the first demo)."""
     if encoder.obs_dim != 2 * N_AXES or encoder.act_dim != 2 * N_AXES:
         raise ValueError("the loop gains need the default observation [pos, torque] and action [pos, torque]")
     diag = np.array([np.diag(PLANT[:, None] * j) for obs in episodes
@@ -186,8 +186,10 @@ def loop_gains(policy, encoder, episodes: list[np.ndarray], eps: float = EPS, ev
     traces = [closed_loop_radius(policy, encoder, obs, every, eps) for obs in episodes]
     rho = np.concatenate(traces)
     med = np.median(diag, axis=0)
-    return {"spectral_radius_median": float(np.median(rho)), "spectral_radius_p90": float(np.percentile(rho, 90)),
-            "share_unstable": float(np.mean(rho > 1.0)),
+    some = len(rho) > 0
+    return {"spectral_radius_median": float(np.median(rho)) if some else None,
+            "spectral_radius_p90": float(np.percentile(rho, 90)) if some else None,
+            "share_unstable": float(np.mean(rho > 1.0)) if some else None,
             "angle_gain_median": med[:N_AXES].tolist(), "torque_gain_median": med[N_AXES:].tolist(),
             "angle_gain_max_axis": float(np.abs(med[:N_AXES]).max()),
             "torque_gain_max_axis": float(np.abs(med[N_AXES:]).max()), "points": int(len(rho)),
@@ -254,7 +256,9 @@ def main(argv: list[str] | None = None) -> None:
     print("| run | spectral radius, median / p90 | share of steps > 1 | max angle gain | max torque gain |")
     print("|---|---|---|---|---|")
     for name, g in results.items():
-        print(f"| {name} | {g['spectral_radius_median']:.2f} / {g['spectral_radius_p90']:.2f} | {g['share_unstable']:.0%} "
+        radius = "– | –" if g["spectral_radius_median"] is None else \
+            f"{g['spectral_radius_median']:.2f} / {g['spectral_radius_p90']:.2f} | {g['share_unstable']:.0%}"
+        print(f"| {name} | {radius} "
               f"| {g['angle_gain_max_axis']:.2f} | {g['torque_gain_max_axis']:.2f} |")
     plot_loop_gains(args.out, results)
     print(f"figure: {args.out}")

@@ -225,7 +225,8 @@ def table2_scene(rep: Report, runs: list[StudyRun], scene: str) -> None:
         for t in t2["tasks"]:
             rs = _online(runs, row, t)
             if rs:
-                cells = [", ".join(f"{r.loop()[m]:.2f}" for r in rs) for m in ("radius", "angle", "torque")]
+                cells = [", ".join("–" if np.isnan(r.loop()[m]) else f"{r.loop()[m]:.2f}" for r in rs)
+                         for m in ("radius", "angle", "torque")]
                 rep.add(f"| {TABLE2_LABELS[row]} | {TASK_TITLES[t]} | {_tally(rs, 'failures')} | {_tally(rs, 'phases')} "
                         f"| " + " | ".join(cells) + " |")
     rep.add("")

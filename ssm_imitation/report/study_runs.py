@@ -42,7 +42,8 @@ class StudyRun:
         over the axes of the per-axis medians); NaN where the run recorded none."""
         g = (self.metrics.get("online") or {}).get("stability") or {}
         nan = float("nan")
-        return {"radius": g.get("spectral_radius_median", nan),
+        radius = g.get("spectral_radius_median")
+        return {"radius": nan if radius is None else radius,
                 "angle": float(np.median(g["angle_gain_median"])) if g.get("angle_gain_median") else nan,
                 "torque": float(np.median(g["torque_gain_median"])) if g.get("torque_gain_median") else nan}
 
