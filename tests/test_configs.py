@@ -70,6 +70,9 @@ def test_every_experiment_row_builds_its_encoder(group, row):
     cfg = compose([f"+experiment/{group}={row}", "task=cup_placing"])
     OmegaConf.resolve(cfg)
     encoder = hydra.utils.instantiate(cfg.model)
+    if row == "bi_act_selected":  # Bi-ACT's policy: the whole-episode Transformer over chunks
+        assert isinstance(encoder, Transformer) and cfg.window.name == "full" and encoder.chunk > 1
+        return
     assert type(encoder).__name__.lower() == row.split("_")[0]
     if isinstance(encoder, Replay):  # a calibration row: "replay_demo", "replay_mean"
         assert encoder.mode == row.split("_")[1]

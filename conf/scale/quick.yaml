@@ -1,7 +1,7 @@
 # @package _global_
 # Smoke-run scale (`scale=quick`): 5 demos (3 train, 2 test, so a std), 5 epochs, 1 closed-loop
 # trial, the loop's channel gains probed at the first step of each test demo and its spectral radius
-only where a demo is longer than 200 steps. Everything still runs for real; about half a
+# only where a demo is longer than 200 steps. Everything still runs for real; about half a
 # minute with cached demos.
 collect:
   n_demos: 5
