@@ -2,7 +2,9 @@
 # 3 output linear layers; selective SSM with a low-dimensional state. The configuration the
 # selection protocol chose (+experiment=select, docs/findings.md): the paper's
 # (model=mamba_paper) at twice its width (d_model 32) without the output dropout, no robustness
-# measure (robust=none).
+# measure (robust=none), motion targets over 20-period chunks (objective=motion_chunk).
+defaults:
+  - override /objective@_global_.objective: motion_chunk  # chosen on validation trials
 _target_: ssm_imitation.models.Mamba
 obs_dim: 16        # model input values (follower pos rad, torque N*m)
 act_dim: 16        # model output values (leader pos rad, torque N*m)

@@ -1,5 +1,9 @@
 # Mamba motion encoder, the paper's configuration (section III): linear 16 -> d_model, n_blocks Mamba blocks,
 # 3 output linear layers, dropout 0.25 between them; selective SSM with a low-dimensional state.
+# Its training target is the one the selection chose (motion targets over 20-period chunks,
+# docs/findings.md); objective=absolute is the paper's literal target (Table II's mamba_w20_absolute).
+defaults:
+  - override /objective@_global_.objective: motion_chunk  # objective=absolute: the paper's literal target
 _target_: ssm_imitation.models.Mamba
 obs_dim: 16        # model input values (follower pos rad, torque N*m)
 act_dim: 16        # model output values (leader pos rad, torque N*m)

@@ -1,10 +1,7 @@
 # @package _global_
-# Table II row: lstm, the configuration the selection protocol chose (+experiment=select; docs/results/selection.md
-# "Closed-loop robustness"): hidden 100, dropout 0.25, robust=all.
+# Table II row: lstm, the configuration chosen on validation trials (docs/findings.md, "What was
+# tried"): the paper's LSTM (hidden 50, dropout 0.25) with motion targets over 20-period chunks.
 defaults:
   - /model: lstm
   - override /window: w20
-  - override /robust: all
-model:
-  hidden: 100
-  dropout: 0.25
+  - override /objective: motion_chunk

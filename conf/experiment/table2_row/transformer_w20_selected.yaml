@@ -1,12 +1,13 @@
 # @package _global_
-# Table II row: transformer w20, the configuration the selection protocol chose (+experiment=select; docs/results/selection.md
-# "Closed-loop robustness"): d_model 64, dropout 0, robust=all, with the paper's 0.3 s low-pass (as in the selection).
+# Table II row: transformer w20, the configuration the selection protocol chose (+experiment=select,
+# its transformer_w20 block; docs/results/selection.md): d_model 32, dropout 0.25, motion targets over
+# 20-period chunks, with the paper's 0.3 s low-pass (as in the selection).
 defaults:
   - /model: transformer
   - override /window: w20
-  - override /robust: all
+  - override /objective: motion_chunk
 model:
-  d_model: 64
-  dropout: 0.0
+  d_model: 32
+  dropout: 0.25
 evaluate:
   lpf_tau: 0.3
