@@ -19,6 +19,9 @@ defaults:
 seed: 0
 # Stages run in this order; each is skipped when its output exists for the same config.
 stages: [collect, train, evaluate_offline, evaluate_online, report]
+# The run's PNG figures (loss curve, offline prediction, state responses, closed-loop traces); the
+# studies draw them only in the runs whose figures their report shows.
+figures: true
 
 hydra:
   run:

@@ -187,14 +187,14 @@ def _stages(cfg: DictConfig, run_dir: Path, choices: dict, key: str, folder: Pat
     from ssm_imitation.train import train
     from ssm_imitation.train.checkpoint import borrow_training
 
-    seed, stages = int(cfg.seed), set(cfg.stages)
+    seed, stages, figures = int(cfg.seed), set(cfg.stages), bool(cfg.get("figures", True))
     logger = _logger(cfg, run_dir, choices)  # after the acceptance: it makes <run>/logs
     if "train" in stages:
         lender = borrow_training(run_dir, key, share_from) if share_from is not None else None
         if lender is not None:
             log.info("train: the same training (key %s) finished in %s; taken from there", key, lender)
         result = train(cfg.train, cfg.model, cfg.window, demos, run_dir, seed=seed, key=key, record=resolved(cfg),
-                       logger=logger, objective=cfg.get("objective"))
+                       logger=logger, objective=cfg.get("objective"), figures=figures)
         policy = result.model
         trained = metrics.get("train") or {}
         lender = lender or (trained.get("borrowed_from") if trained.get("key") == key else None)
@@ -206,7 +206,7 @@ def _stages(cfg: DictConfig, run_dir: Path, choices: dict, key: str, folder: Pat
             from ssm_imitation.evaluate.offline import evaluate_offline
 
             demos = demos or _load_demos(cfg, folder)
-            offline = evaluate_offline(policy, demos, run_dir, horizon=int(cfg.train.horizon))
+            offline = evaluate_offline(policy, demos, run_dir if figures else None, horizon=int(cfg.train.horizon))
             metrics = update_metrics(run_dir, "offline", {"key": key, **offline})
             log.info("offline RMSE %.4f (mean over %d test demos)", offline["rmse"]["mean"], offline["n_trials"])
             if logger is not None:
@@ -225,7 +225,8 @@ def _stages(cfg: DictConfig, run_dir: Path, choices: dict, key: str, folder: Pat
             label = model_label(type(policy).__name__, cfg.window.name, speed, cfg.evaluate.lpf_tau)
             demos = demos or _load_demos(cfg, folder, required=False)
             online = evaluate_online(cfg.evaluate, cfg.task, cfg.bilateral, policy, demos, run_dir, seed=seed,
-                                     obs_signals=list(cfg.collect.obs_signals), label=label, logger=logger)
+                                     obs_signals=list(cfg.collect.obs_signals), label=label, logger=logger,
+                                     figures=figures)
             metrics = update_metrics(run_dir, "online", {"key": online_key, **online})
             if logger is not None and online.get("successes") is not None:
                 logger.log_scalar("online/successes", online["successes"], step=0)

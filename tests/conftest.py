@@ -56,3 +56,12 @@ def installed(tmp_path_factory) -> Installed:
     subprocess.run([sys.executable, "-m", "pip", "--python", str(env_python), "install", "-q", "--no-deps",
                     "--no-index", str(wheel)], check=True, capture_output=True, timeout=300)
     return Installed(python=env_python, bin=venv / "bin")
+
+
+LONGEST = "test_paper_study.py"  # a third of the default run, on one worker
+
+
+def pytest_collection_modifyitems(items):
+    """The longest module first, so that the workers (pytest-xdist, a module each) finish together:
+    each worker starts with a few modules, the others go to whichever is free."""
+    items.sort(key=lambda item: item.path.name != LONGEST)  # stable: the rest keep their order

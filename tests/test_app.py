@@ -155,9 +155,10 @@ def test_ctrl_c_during_training_prints_the_resume_line(data_root, tmp_path):
     assert (run_dir / "model.safetensors").is_file()  # finished epochs are kept
 
 
-def test_joblib_multirun_runs_two_jobs(data_root, tmp_path):
+def test_a_multirun_runs_two_jobs_and_the_sweep_report_lists_them(data_root, tmp_path):
+    # Hydra's basic launcher, in one process (test_paper_study.py runs a study through joblib's)
     out = _app("-m", "+model=lstm", f"data.root={data_root}", *TINY, "train.epochs=1", "train.lr=0.001,0.002",
-               "hydra/launcher=local_parallel", f"hydra.sweep.dir={tmp_path}", cwd=tmp_path, timeout=240)
+               f"hydra.sweep.dir={tmp_path}", cwd=tmp_path, timeout=240)
     assert out.returncode == 0, out.stderr[-3000:]
     jobs = sorted(p.parent for p in tmp_path.glob("*/metrics.json"))
     assert len(jobs) == 2

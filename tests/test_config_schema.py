@@ -35,10 +35,13 @@ EXPERIMENTS = sorted(str(p.relative_to(conf_dir() / "experiment").with_suffix(""
                      (conf_dir() / "experiment").rglob("*.yaml"))
 
 
+# Every option with every model in the groups whose rules read the model, with Mamba in the others.
 # a_init options other than the default are Mamba's (the others: test_app, test_a_init_on_a_model_without_one);
 # a learned objective is an encoder's (a blind replay's refusal: test_objective)
+WITH_THE_MODEL = ("a_init", "objective", "robust", "window")
 SHIPPED = [(g, o, m) for g, o in GROUP_OPTIONS for m in MODELS if (g != "a_init" or m == "mamba" or o == "learned")
-           and (g != "objective" or not m.startswith("replay") or o == "absolute")]
+           and (g != "objective" or not m.startswith("replay") or o == "absolute")
+           and (g in WITH_THE_MODEL or m == "mamba")]
 
 
 @pytest.mark.parametrize("group,option,model", SHIPPED, ids=[f"{m}-{g}={o}" for g, o, m in SHIPPED])
@@ -57,7 +60,7 @@ def test_every_experiment_passes(experiment):
 
 def test_every_group_and_encoder_has_a_schema():
     cfg = compose(["+model=mamba"])
-    assert set(GROUPS) >= {k for k in cfg if k not in ("seed", "stages")}
+    assert set(GROUPS) >= {k for k in cfg if k not in ("seed", "stages", "figures")}  # Run's keys
     assert set(ENCODERS) == {compose([f"+model={m.stem}"]).model._target_ for m in (conf_dir() / "model").glob("*.yaml")}
 
 

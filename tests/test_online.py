@@ -408,7 +408,7 @@ def test_quarter_period_runs_the_model_four_times_as_often(home):
 def _small_mamba(home: torch.Tensor):
     """An untrained Mamba commanding angles within ~0.2 rad of the home pose (it moves the arm)."""
     torch.manual_seed(3)
-    model = instantiate(_cfg().model).eval()
+    model = instantiate(_cfg("objective=absolute").model).eval()  # one-step absolute commands
     std = torch.cat([torch.full((8,), 0.2), torch.full((8,), 0.05)])
     obs_std = torch.cat([torch.full((8,), 0.02), torch.full((8,), 0.1)])  # sensitive to the follower
     model.set_normalization(home, obs_std, home, std)

@@ -61,6 +61,16 @@ def test_every_job_of_the_quick_study_finishes_and_the_report_rebuilds_the_same(
     assert _files(sweep / "report") == first  # byte-identical
 
 
+def test_the_study_draws_a_runs_figures_only_where_its_report_shows_them(quick_study):
+    sweep, _, _ = quick_study
+    runs = [p for p in sweep.iterdir() if p.is_dir() and not p.name.startswith(".") and p.name != "report"]
+    drawn = {p.name for p in runs if any(p.rglob("*.png"))}
+    assert drawn == {p.name for p in runs if p.name.startswith("fixed_a-")} and drawn
+    assert all((sweep / name / "figures" / "state_response.png").is_file() for name in drawn)
+    assert all((p / "metrics.json").is_file() and (p / "online" / "summary.json").is_file()
+               for p in runs if p.name.startswith("table2_"))  # the undrawn runs still evaluated
+
+
 def test_its_results_page_is_the_report_with_a_header(quick_study, tmp_path):
     """`python -m ssm_imitation.report SWEEP --docs DIR`'s page (docs/results/paper.md): the
     report with its header inserted, the figures it shows beside it (written from the report the

@@ -59,7 +59,7 @@ def run(tmp_path_factory):
     """A run folder as the trainer writes it: an untrained Mamba with non-trivial normalisation,
     its commands about the middle of the robot's envelope (none of them held)."""
     torch.manual_seed(0)
-    config = resolved(compose(["+model=mamba"]))
+    config = resolved(compose(["+model=mamba", "objective=absolute"]))  # one-step commands
     model = build_model(config["model"])
     g = torch.Generator().manual_seed(1)
     low, high = (torch.as_tensor(b, dtype=torch.float32) for b in reference_envelope())
@@ -542,7 +542,7 @@ def _adversarial(n: int) -> np.ndarray:
     return np.where(flip == 1, high, low).astype(np.float32)
 
 
-ENCODER_MODELS = {"mamba": ["+model=mamba", "model.d_model=16"], "lstm": ["+model=lstm", "model.hidden=16"],
+ENCODER_MODELS = {"mamba": ["+model=mamba", "model.d_model=16", "objective=absolute"], "lstm": ["+model=lstm", "model.hidden=16"],
                   "transformer": ["+model=transformer", "model.d_model=8", "model.n_heads=2", "model.n_layers=1",
                                   "model.d_ff=16", "window.length=10"],
                   "replay": ["+model=replay"]}

@@ -23,7 +23,8 @@ STEPS, RESET_AT = 40, 25
 
 def _encoder(model: str, window: str, seed: int = 0):
     torch.manual_seed(seed)
-    cfg = compose([f"+model={model}", f"window={window}", "task=up_down_twice", "task.max_duration=3.0"])
+    cfg = compose([f"+model={model}", f"window={window}", "task=up_down_twice", "task.max_duration=3.0",
+                   "objective=absolute"])  # one-step commands (test_objective.py: chunks)
     enc = instantiate(cfg.model)  # the full window's Transformer holds the 30-step episode
     enc.set_normalization(torch.randn(16), torch.rand(16) + 0.5, torch.randn(16), torch.rand(16) + 0.5)
     return enc.eval()

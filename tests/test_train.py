@@ -25,8 +25,9 @@ LENGTHS = [30, 34, 38, 30, 42, 36, 31, 40]  # model steps per synthetic demo
 
 
 def tiny_cfg(tmp_path, *overrides):
-    return compose(["+model=mamba", f"data.root={tmp_path / 'demos'}", "collect.n_demos=8", "collect.n_train=6",
-                    "train.epochs=3", "train.checkpoint_every=1", *overrides])
+    # absolute one-step targets, whose statistics are the demos' (test_objective.py: the other targets)
+    return compose(["+model=mamba", "objective=absolute", f"data.root={tmp_path / 'demos'}", "collect.n_demos=8",
+                    "collect.n_train=6", "train.epochs=3", "train.checkpoint_every=1", *overrides])
 
 
 def fit(cfg, demos, run):

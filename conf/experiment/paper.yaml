@@ -14,6 +14,7 @@
 # - gated MLP: off / on at d_state 2, 4, 6, 8, with 16 training and 8 test demos.
 #   python -m ssm_imitation +experiment=paper hydra/launcher=local_parallel
 # Killed and run again, it redoes no finished run.
+figures: false  # a run's own figures: only where the report shows them (fixed_a); figures=true draws all
 hydra:
   mode: MULTIRUN
   sweep:
@@ -60,7 +61,8 @@ study:
         task: [cup_placing, case_loading]
         train.seed: ${sweep_scale.seeds}
     fixed_a:
-      base: [+model=mamba_paper, window=w20, task=cup_placing, "stages=[collect,train,evaluate_offline,report]"]
+      base: [+model=mamba_paper, window=w20, task=cup_placing, "stages=[collect,train,evaluate_offline,report]",
+             figures=true]  # the report shows their state responses
       sweep:
         a_init: [fixed_0.1, fixed_0.5, fixed_2.5, fixed_12.5, learned]
         train.seed: ${sweep_scale.seeds}

@@ -17,6 +17,7 @@
 #   python -m ssm_imitation +experiment=select hydra/launcher=local_parallel    (or =slurm)
 #   python -m ssm_imitation.report multirun/select     (the choice per encoder and task)
 # Running it again resumes it: finished runs are not redone.
+figures: false  # the runs' own figures (figures=true draws them)
 hydra:
   mode: MULTIRUN
   sweep:

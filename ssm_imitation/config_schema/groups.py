@@ -304,6 +304,7 @@ class Run(Group):
 
     seed: Index
     stages: Annotated[list[Literal[STAGES]], Field(min_length=1), AfterValidator(unique)]
+    figures: bool = True  # the run's PNG figures
 
 
 # ---------------------------------------------------------------- encoders (also the checkpoint allow-list)

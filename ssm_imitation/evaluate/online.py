@@ -320,13 +320,13 @@ def _check_seeds_disjoint(seeds: list[int], demos) -> None:
 
 def evaluate_online(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cfg: DictConfig,
                     encoder: TensorDictModuleBase, demos, run_dir, *, seed: int, obs_signals: Sequence[str],
-                    label: str, logger=None) -> dict:
+                    label: str, logger=None, figures: bool = True) -> dict:
     """Run `evaluate.trials` closed-loop trials of `encoder` on the task; write the outputs.
 
     `demos` (a `Demos`, or None) gives the demonstration seeds (kept apart from the trials') and the
     references of the trajectory metrics; `label` names the row (`model_label`). Writes under
     `run_dir/online/`: `table.md` (Table II row + details), `trials.csv` / `trials.json` (per
-    trial), `summary.json`, `reference_vs_follower.png`, and `trial.mp4` when `evaluate.video`
+    trial), `summary.json`, `reference_vs_follower.png` and `envelope.png` with `figures`, and `trial.mp4` when `evaluate.video`
     (also given to `logger`, a TorchRL logger, as the video "online/trial"). Returns the summary dict.
     """
     ev = evaluate_cfg
@@ -401,8 +401,9 @@ def evaluate_online(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cf
            "successes": "-" if summary["successes"] is None else summary["successes"], "trials": summary["trials"]}
     atomic_write_text(out / "table.md", success_table([row]) + "\n" + details_table(summary))
     traces = _figure_traces(trials)
-    plot_reference_vs_follower(out / "reference_vs_follower.png", traces, period)
-    if envelope is not None:
+    if figures:
+        plot_reference_vs_follower(out / "reference_vs_follower.png", traces, period)
+    if figures and envelope is not None:
         plot_envelope(out / "envelope.png", envelope, {k: v["observation"] for k, v in traces.items()})
     if frames:
         write_video(out / "trial.mp4", frames, fps=1.0 / period)

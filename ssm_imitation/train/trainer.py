@@ -254,8 +254,10 @@ def _write_loss_curve(run_dir: Path, history: list[dict]) -> None:
 
 
 def train(train_cfg: DictConfig, model_cfg: DictConfig, window_cfg: DictConfig, demos, run_dir: str | Path, *,
-          seed: int, key: str, record: dict, logger=None, objective: DictConfig | None = None) -> TrainResult:
-    """Train the encoder of `model_cfg` on `demos` (a `Demos`); checkpoints and loss curves go to `run_dir`.
+          seed: int, key: str, record: dict, logger=None, objective: DictConfig | None = None,
+          figures: bool = True) -> TrainResult:
+    """Train the encoder of `model_cfg` on `demos` (a `Demos`); checkpoints and loss curves go to `run_dir`
+    (the curve's figure too, with `figures`).
 
     `objective` (the `objective` config section; None: absolute targets, teacher-forced) sets what
     the encoder predicts and the loss (`train/objective.py`); the model's `chunk` comes with `model_cfg`.
@@ -283,14 +285,14 @@ def train(train_cfg: DictConfig, model_cfg: DictConfig, window_cfg: DictConfig, 
         train_seed = int(seed) if tc.seed is None else int(tc.seed)  # a replicate's weights and batch order
         return _fit(tc, model_cfg, window_cfg.length, run_dir, seed=train_seed, key=key, record=record,
                     ids=(fit_ids, val_ids), episodes=(fit, val), label=demos.meta["task"]["name"], logger=logger,
-                    objective=objective, obs_signals=list(demos.meta["collect"]["obs_signals"]))
+                    objective=objective, obs_signals=list(demos.meta["collect"]["obs_signals"]), figures=figures)
     finally:
         torch.set_num_threads(threads)
 
 
 def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_dir: Path, *, seed: int, key: str,
          record: dict, ids, episodes, label: str, logger=None, objective: DictConfig | None = None,
-         obs_signals: list[str]) -> TrainResult:
+         obs_signals: list[str], figures: bool) -> TrainResult:
     """The training loop of `train` (resume, epochs, checkpoints, loss curve)."""
     from ssm_imitation.report.figures import plot_loss_curve
 
@@ -304,7 +306,8 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
     execution_bounds(model, fit, int(tc.horizon), tc.robust)
     plan = LossPlan.of(objective, int(tc.horizon), fit)
     if not any(p.requires_grad for p in model.parameters()):  # nothing to train: fitted on the CPU
-        return _fit_baseline(model, tc, run_dir, key=key, record=record, ids=ids, episodes=episodes, plan=plan)
+        return _fit_baseline(model, tc, run_dir, key=key, record=record, ids=ids, episodes=episodes, plan=plan,
+                             figures=figures)
     model.to(device)
     # fused: one kernel over all parameters (4x faster a step than the per-tensor loop on the CPU,
     # the same update to float rounding)
@@ -366,7 +369,7 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
     finished_before = resumed_from is not None and resumed_from >= epochs
     if finished_before and not (run_dir / MODEL_FILE).is_file():
         checkpoint()
-    if not finished_before or not (run_dir / LOSS_PNG).is_file():
+    if figures and (not finished_before or not (run_dir / LOSS_PNG).is_file()):
         plot_loss_curve(history, run_dir / LOSS_PNG)
 
     model.load_state_dict(best["weights"])
@@ -383,7 +386,7 @@ def _on_cpu(state: dict) -> dict:
 
 
 def _fit_baseline(model, tc: DictConfig, run_dir: Path, *, key: str, record: dict, ids, episodes,
-                  plan: LossPlan) -> TrainResult:
+                  plan: LossPlan, figures: bool) -> TrainResult:
     """A model without trainable parameters (a calibration baseline, `models.Replay`) is fitted from
     the fitting demos' targets in one pass, recorded as one epoch with its losses."""
     from ssm_imitation.report.figures import plot_loss_curve
@@ -398,7 +401,8 @@ def _fit_baseline(model, tc: DictConfig, run_dir: Path, *, key: str, record: dic
             "epochs": 1, "complete": True}
     save_checkpoint(run_dir / MODEL_FILE, model.state_dict(), record, info)
     _write_loss_curve(run_dir, history)
-    plot_loss_curve(history, run_dir / LOSS_PNG)
+    if figures:
+        plot_loss_curve(history, run_dir / LOSS_PNG)
     log.info("fitted %s from %d demos (no parameters), val %.5f", type(model).__name__, len(fit), history[0]["val_loss"])
     return TrainResult(model=model.eval(), checkpoint=run_dir / MODEL_FILE, history=history, best_epoch=1,
                        best_val_loss=history[0]["val_loss"], fit_episodes=fit_ids, val_episodes=val_ids)
