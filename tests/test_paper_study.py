@@ -1,7 +1,7 @@
 """The paper study at scale=quick, end to end: every block runs, the report is built from the
 runs alone and rebuilds byte-identically, and a killed study run again redoes no finished run.
-Its 52 runs take about 3.5 min on the 2-core machine (demos collected afresh), the longest part of
-the default test run."""
+Its 37 runs (one object task, one up-down task) take about 1.5 min on the 2-core machine (demos
+collected afresh), the longest part of the default test run."""
 
 from __future__ import annotations
 

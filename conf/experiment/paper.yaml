@@ -32,33 +32,33 @@ study:
     table2_baselines:
       sweep:
         +experiment/table2_row: [replay_demo, replay_mean]
-        task: [cup_placing, case_loading]
+        task: ${sweep_scale.tasks}
         scene: ${sweep_scale.scenes}
         train.seed: [0]  # they train nothing: every training seed gives the same 20 trials, so they run once
     table2_selected:
       sweep:
         +experiment/table2_row: [mamba_selected, lstm_selected, transformer_full_selected, transformer_w20_selected,
                                  bi_act_selected]
-        task: [cup_placing, case_loading]
+        task: ${sweep_scale.tasks}
         scene: ${sweep_scale.scenes}
         train.seed: ${sweep_scale.seeds}
     table2_paper:
       sweep:
         +experiment/table2_row: [mamba_w20, mamba_w20_absolute, mamba_w20_4x, transformer_full_lpf, transformer_w20_lpf,
                                  lstm_w20]
-        task: [cup_placing, case_loading]
+        task: ${sweep_scale.tasks}
         scene: ${sweep_scale.scenes}
         train.seed: ${sweep_scale.seeds}
     table1:
       base: ["stages=[collect,train,evaluate_offline,report]"]
       sweep:
         +experiment/table1_row: [mamba_w20, transformer_full, transformer_w20, lstm_w20]
-        task: [up_down_repetitive, up_down_twice]
+        task: ${sweep_scale.updown_tasks}
         train.seed: ${sweep_scale.seeds}
     no_lpf:
       sweep:
         +experiment/table2_row: [transformer_full, transformer_w20]
-        task: [cup_placing, case_loading]
+        task: ${sweep_scale.tasks}
         train.seed: ${sweep_scale.seeds}
     fixed_a:
       base: [+model=mamba_paper, window=w20, task=cup_placing, "stages=[collect,train,evaluate_offline,report]",

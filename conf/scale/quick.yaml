@@ -14,4 +14,6 @@ evaluate:
 sweep_scale:
   seeds: [0]   # one training seed in the studies
   scenes: [varied]  # Table II on the default scene only
+  tasks: [cup_placing]  # one object task in the paper study
+  updown_tasks: [up_down_twice]  # one up-down task in its Table I
   gmlp_n_train: 3  # training demos of the gated-MLP analysis (of the 5)

@@ -431,6 +431,10 @@ class SweepScale(Group):
 
     seeds: Annotated[list[Index], Field(min_length=1), AfterValidator(unique)]  # training seeds
     scenes: Annotated[list[Literal["varied", "fixed"]], Field(min_length=1), AfterValidator(unique)] = ["varied"]  # Table II's
+    tasks: Annotated[list[Literal["cup_placing", "case_loading"]], Field(min_length=1), AfterValidator(unique)] = [
+        "cup_placing", "case_loading"]  # the object tasks of the paper study
+    updown_tasks: Annotated[list[Literal["up_down_repetitive", "up_down_twice"]], Field(min_length=1),
+                            AfterValidator(unique)] = ["up_down_repetitive", "up_down_twice"]  # its Table I's
     gmlp_n_train: Size(MAX_DEMOS)  # training demos of the gated-MLP analysis
 
 
