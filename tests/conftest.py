@@ -58,10 +58,13 @@ def installed(tmp_path_factory) -> Installed:
     return Installed(python=env_python, bin=venv / "bin")
 
 
-LONGEST = "test_paper_study.py"  # a third of the default run, on one worker
+# The longest modules, longest first (the paper study is a quarter of the default run)
+LONGEST = ("test_paper_study.py", "test_app.py", "test_docs.py", "test_config_schema.py", "test_collect.py",
+           "test_install.py", "test_serve.py", "test_configs.py")
 
 
 def pytest_collection_modifyitems(items):
-    """The longest module first, so that the workers (pytest-xdist, a module each) finish together:
-    each worker starts with a few modules, the others go to whichever is free."""
-    items.sort(key=lambda item: item.path.name != LONGEST)  # stable: the rest keep their order
+    """The longest modules first, so that the workers (pytest-xdist, a module each, taken in this
+    order: --no-loadscope-reorder) finish together."""
+    rank = {name: i for i, name in enumerate(LONGEST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest keep their order
