@@ -10,8 +10,6 @@ against, in the same run), "target" (e.g. "<= 1.15", or null), "met" (bool or nu
 from __future__ import annotations
 
 import json
-import os
-import platform
 import re
 import subprocess
 import sys
@@ -25,20 +23,9 @@ _TARGET = re.compile(r"^\s*(<=|>=|<|>)\s*([-+0-9.eE]+)\s*$")
 
 def machine() -> dict:
     """The machine and the versions a figure depends on."""
-    import mujoco
-    import numba
-    import torch
+    from ssm_imitation.report.pages import machine_info
 
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "torch": torch.__version__,
-            "numba": numba.__version__, "mujoco": mujoco.__version__}
+    return machine_info()
 
 
 def commit() -> str | None:

@@ -31,8 +31,12 @@ HEADER_ROWS = ("command", "sweep folder", "commit", "date", "machine")
 _IMAGE = re.compile(r"!\[[^\]]*\]\((" + FIGURES + r"/[^)\s]+)\)")
 
 
-def machine() -> str:
-    """The CPU, its core count and the versions the results depend on, in one line."""
+def machine_info() -> dict:
+    """The CPU, its core count and the versions the results depend on."""
+    import mujoco
+    import numba
+    import torch
+
     cpu = platform.processor() or platform.machine()
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -41,12 +45,15 @@ def machine() -> str:
                 break
     except OSError:
         pass
-    import mujoco
-    import numba
-    import torch
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "torch": torch.__version__,
+            "numba": numba.__version__, "mujoco": mujoco.__version__}
 
-    return (f"{cpu}, {os.cpu_count()} cores; Python {platform.python_version()}, torch {torch.__version__}, "
-            f"numba {numba.__version__}, MuJoCo {mujoco.__version__}")
+
+def machine() -> str:
+    """`machine_info` in one line."""
+    m = machine_info()
+    return (f"{m['cpu']}, {m['cores']} cores; Python {m['python']}, torch {m['torch']}, numba {m['numba']}, "
+            f"MuJoCo {m['mujoco']}")
 
 
 def commit() -> str:
