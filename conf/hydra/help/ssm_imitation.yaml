@@ -18,6 +18,7 @@ template: |-
   == Main options ==
   seed=0                              one seed from which every stage derives its own
   stages=[collect,train,evaluate_offline,evaluate_online,report]   the stages to run, in this order
+  figures=true                        the run's PNG figures (the studies draw them only where their report shows them)
   data.root=PATH                      demonstration cache (env SSM_IMITATION_DATA; default ~/.cache/ssm_imitation/demos)
   collect.n_demos=24 collect.n_train=18   demonstrations collected, and how many train
   train.epochs=200 train.batch_size=6 train.lr=1e-3   training
