@@ -400,11 +400,11 @@ def evaluate_online(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cf
     row = {"label": summary["label"], "task": summary["task"],
            "successes": "-" if summary["successes"] is None else summary["successes"], "trials": summary["trials"]}
     atomic_write_text(out / "table.md", success_table([row]) + "\n" + details_table(summary))
-    traces = _figure_traces(trials)
     if figures:
+        traces = _figure_traces(trials)
         plot_reference_vs_follower(out / "reference_vs_follower.png", traces, period)
-    if figures and envelope is not None:
-        plot_envelope(out / "envelope.png", envelope, {k: v["observation"] for k, v in traces.items()})
+        if envelope is not None:
+            plot_envelope(out / "envelope.png", envelope, {k: v["observation"] for k, v in traces.items()})
     if frames:
         write_video(out / "trial.mp4", frames, fps=1.0 / period)
         if logger is not None:  # TorchRL's video layout: [N, T, C, H, W] uint8

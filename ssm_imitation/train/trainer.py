@@ -294,8 +294,6 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
          record: dict, ids, episodes, label: str, logger=None, objective: DictConfig | None = None,
          obs_signals: list[str], figures: bool) -> TrainResult:
     """The training loop of `train` (resume, epochs, checkpoints, loss curve)."""
-    from ssm_imitation.report.figures import plot_loss_curve
-
     (fit_ids, val_ids), (fit, val) = ids, episodes
     device = resolve_device(tc.get("device"))
     torch.manual_seed(derive_seed(seed, "train", "init"))
@@ -370,6 +368,8 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
     if finished_before and not (run_dir / MODEL_FILE).is_file():
         checkpoint()
     if figures and (not finished_before or not (run_dir / LOSS_PNG).is_file()):
+        from ssm_imitation.report.figures import plot_loss_curve  # matplotlib, only where a figure is drawn
+
         plot_loss_curve(history, run_dir / LOSS_PNG)
 
     model.load_state_dict(best["weights"])
@@ -389,8 +389,6 @@ def _fit_baseline(model, tc: DictConfig, run_dir: Path, *, key: str, record: dic
                   plan: LossPlan, figures: bool) -> TrainResult:
     """A model without trainable parameters (a calibration baseline, `models.Replay`) is fitted from
     the fitting demos' targets in one pass, recorded as one epoch with its losses."""
-    from ssm_imitation.report.figures import plot_loss_curve
-
     (fit_ids, val_ids), (fit, val) = ids, episodes
     horizon = int(tc.horizon)
     t0 = time.perf_counter()
@@ -402,6 +400,8 @@ def _fit_baseline(model, tc: DictConfig, run_dir: Path, *, key: str, record: dic
     save_checkpoint(run_dir / MODEL_FILE, model.state_dict(), record, info)
     _write_loss_curve(run_dir, history)
     if figures:
+        from ssm_imitation.report.figures import plot_loss_curve
+
         plot_loss_curve(history, run_dir / LOSS_PNG)
     log.info("fitted %s from %d demos (no parameters), val %.5f", type(model).__name__, len(fit), history[0]["val_loss"])
     return TrainResult(model=model.eval(), checkpoint=run_dir / MODEL_FILE, history=history, best_epoch=1,
