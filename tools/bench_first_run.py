@@ -49,7 +49,7 @@ def _run(clone: Path, work: Path, caches: Path, overrides: list[str], tag: str) 
         raise SystemExit(f"the {tag} run failed ({out.returncode}):\n{out.stderr[-3000:]}")
     stamps = {}
     first = None
-    for line in out.stderr.splitlines():
+    for line in (out.stdout + out.stderr).splitlines():  # Hydra's job log goes to stdout
         m = re.match(r"\[(\d{4}-\d\d-\d\d \d\d:\d\d:\d\d,\d{3})\]", line)
         if not m:
             continue
