@@ -10,7 +10,7 @@ from synthetic_demos import write_synthetic_demos
 
 from ssm_imitation import load_policy
 from ssm_imitation.config import ConfigError, compose, resolved
-from ssm_imitation.data.batching import make_batch
+from ssm_imitation.data.batching import PaddedEpisodes, make_batch
 from ssm_imitation.evaluate.offline import evaluate_offline
 from ssm_imitation.keys import ACTION, IS_INIT, LEADER, OBSERVATION, POS, TORQUE
 from ssm_imitation.models.sequence import eval_pass
@@ -62,6 +62,20 @@ def test_targets_are_the_leader_horizon_steps_ahead_and_masked(demos):
         assert batch.mask[i, : n - 2].all() and not batch.mask[i, n - 2:].any()  # last 2 steps and padding
         assert torch.equal(batch.obs[i, :n], ep[OBSERVATION])
     assert batch.is_init[:, 0].all() and not batch.is_init[:, 1:].any()
+
+
+def test_a_batch_taken_from_the_episodes_padded_once_is_make_batchs(demos):
+    """Training pads its episodes once and takes each batch's rows: the very tensors `make_batch`
+    builds of those episodes (padded to the batch's longest, not to the longest of all)."""
+    eps = demos.episodes("train")
+    padded = PaddedEpisodes(eps, horizon=1, chunk=3)
+    lengths = [int(ep.batch_size[0]) for ep in eps]
+    rows = sorted(range(len(eps)), key=lambda i: lengths[i])[:2][::-1]  # the two shortest, out of order
+    got, want = padded.take(rows), make_batch([eps[i] for i in rows], 1, 3)
+    assert got.obs.shape[1] == max(lengths[i] for i in rows) < max(lengths)
+    for name in ("obs", "is_init", "targets", "masks"):
+        assert torch.equal(getattr(got, name), getattr(want, name)), name
+    assert got.lengths == want.lengths
 
 
 def test_validation_split_never_includes_test_demos(demos):
@@ -206,9 +220,9 @@ def test_robustness_perturbations_only_in_training_passes(demos, tmp_path, monke
     val_inputs = []
     real_val = trainer_mod.validation_loss
 
-    def spy_val(model, episodes, horizon):
-        val_inputs.append(torch.cat([ep[OBSERVATION] for ep in episodes]))
-        return real_val(model, episodes, horizon)
+    def spy_val(model, batch, plan):
+        val_inputs.append(batch.obs.clone())
+        return real_val(model, batch, plan)
 
     monkeypatch.setattr(trainer_mod, "validation_loss", spy_val)
     result = fit(cfg, demos, tmp_path)

@@ -68,3 +68,21 @@ def make_batch(episodes: list[TensorDictBase], horizon: int, chunk: int = 1) -> 
     is_init = torch.zeros(b, t_max, 1, dtype=torch.bool)
     is_init[:, 0] = True
     return EpisodeBatch(obs, is_init, targets, masks, lengths)
+
+
+class PaddedEpisodes:
+    """Episodes padded once (`make_batch` of them all, on `device`): `take(rows)` is the batch that
+    `make_batch` builds of those episodes, the same values, without padding them again (training
+    takes a new mix of episodes every batch of every epoch)."""
+
+    def __init__(self, episodes: list[TensorDictBase], horizon: int, chunk: int = 1, device=None):
+        self.padded = make_batch(episodes, horizon, chunk)
+        if device is not None:
+            self.padded = self.padded.to(device)
+
+    def take(self, rows: list[int]) -> EpisodeBatch:
+        """The batch of episodes `rows` (indices into the episodes given), padded to their longest."""
+        p = self.padded
+        lengths = [p.lengths[i] for i in rows]
+        idx, t = torch.tensor(rows, device=p.obs.device), max(lengths)
+        return EpisodeBatch(p.obs[idx, :t], p.is_init[idx, :t], p.targets[idx, :t], p.masks[idx, :t], lengths)

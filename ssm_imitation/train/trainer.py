@@ -33,7 +33,7 @@ from tqdm.auto import tqdm
 
 from ssm_imitation.config import ConfigError
 from ssm_imitation.files import atomic_write_text
-from ssm_imitation.data.batching import make_batch
+from ssm_imitation.data.batching import EpisodeBatch, PaddedEpisodes, make_batch
 from ssm_imitation.data.store import collection_identity
 from ssm_imitation.keys import ACTION, EPISODE, OBSERVATION
 from ssm_imitation.models.sequence import final_state, run_sequence
@@ -146,19 +146,18 @@ def check_lengths(window_length: int | None, horizon: int, period_s: float, epis
         raise ConfigError(f"train.horizon={horizon} steps leaves no target in a {shortest}-step episode")
 
 
-def _train_epoch(model, optimizer, fit, tc, window: int | None, gen: torch.Generator, plan: LossPlan
-                 ) -> tuple[float, float, int]:
-    """One pass over the fitting episodes; returns the mean normalised squared error, the mean
+def _train_epoch(model, optimizer, fit: PaddedEpisodes, tc, window: int | None, gen: torch.Generator,
+                 plan: LossPlan) -> tuple[float, float, int]:
+    """One pass over the fitting episodes (padded once); returns the mean normalised squared error, the mean
     global gradient norm before clipping and the number of optimiser steps (one per window of
     `window` steps, None: whole episodes)."""
     model.train()
-    order = torch.randperm(len(fit), generator=gen).tolist()
+    order = torch.randperm(len(fit.padded.lengths), generator=gen).tolist()
     total, count = 0.0, 0
     norms = []
     params = [p for p in model.parameters() if p.requires_grad]
-    device = model.obs_mean.device
     for start in range(0, len(order), tc.batch_size):
-        batch = make_batch([fit[i] for i in order[start:start + tc.batch_size]], tc.horizon, model.chunk).to(device)
+        batch = fit.take(order[start:start + tc.batch_size])
         batch.obs = perturb_inputs(model, batch.obs, tc.robust, gen)
         weights = plan.weights(batch.targets, batch.masks)
         t_max = batch.obs.shape[1]
@@ -230,9 +229,9 @@ def execution_bounds(model, fit, horizon: int, robust: DictConfig) -> None:
         model.clip_inputs(float(robust.input_clip))
 
 
-def validation_loss(model, episodes, plan: LossPlan) -> float:
-    """The training objective's mean normalised squared error on whole episodes (eval mode, no gradient)."""
-    batch = make_batch(episodes, plan.horizon, model.chunk).to(model.obs_mean.device)
+def validation_loss(model, batch: EpisodeBatch, plan: LossPlan) -> float:
+    """The training objective's mean normalised squared error on whole episodes (`make_batch` of
+    them, on the model's device; eval mode, no gradient)."""
     was_training = model.training
     model.eval()
     try:
@@ -314,6 +313,8 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
     gen = torch.Generator().manual_seed(derive_seed(seed, "train", "shuffle"))
     window = window_length if model.carries_state else None
 
+    fit_batches = PaddedEpisodes(fit, int(tc.horizon), model.chunk, device)
+    val_batch = make_batch(val, int(tc.horizon), model.chunk).to(device)
     history: list[dict] = []
     best = {"epoch": 0, "val_loss": math.inf, "weights": None}
     saved = load_train_state(run_dir / TRAIN_STATE_FILE)
@@ -346,8 +347,8 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
     for epoch in bar:
         t0 = time.perf_counter()
         lr = float(optimizer.param_groups[0]["lr"])
-        train_loss, grad_norm, steps = _train_epoch(model, optimizer, fit, tc, window, gen, plan)
-        val_loss = validation_loss(model, val, plan)
+        train_loss, grad_norm, steps = _train_epoch(model, optimizer, fit_batches, tc, window, gen, plan)
+        val_loss = validation_loss(model, val_batch, plan)
         history.append({"epoch": epoch + 1, "train_loss": train_loss, "val_loss": val_loss,
                         "wall_s": time.perf_counter() - t0, "lr": lr, "grad_norm": grad_norm, "steps": steps})
         if logger is not None:
@@ -393,7 +394,8 @@ def _fit_baseline(model, tc: DictConfig, run_dir: Path, *, key: str, record: dic
     horizon = int(tc.horizon)
     t0 = time.perf_counter()
     model.fit([ep[ACTION][horizon:] for ep in fit])
-    history = [{"epoch": 1, "train_loss": validation_loss(model, fit, plan), "val_loss": validation_loss(model, val, plan),
+    loss = [validation_loss(model, make_batch(eps, horizon, model.chunk), plan) for eps in (fit, val)]
+    history = [{"epoch": 1, "train_loss": loss[0], "val_loss": loss[1],
                 "wall_s": time.perf_counter() - t0}]
     info = {"train_key": key, "best_epoch": 1, "best_val_loss": history[0]["val_loss"], "epochs_trained": 1,
             "epochs": 1, "complete": True}
