@@ -156,8 +156,11 @@ def _train_epoch(model, optimizer, fit: PaddedEpisodes, tc, window: int | None, 
     total, count = 0.0, 0
     norms = []
     params = [p for p in model.parameters() if p.requires_grad]
-    for start in range(0, len(order), tc.batch_size):
-        batch = fit.take(order[start:start + tc.batch_size])
+    # plain values: a DictConfig's attribute costs tens of microseconds, and these are read at every step
+    batch_size, horizon, self_feedback = int(tc.batch_size), int(tc.horizon), float(tc.robust.self_feedback)
+    grad_clip = None if tc.grad_clip is None else float(tc.grad_clip)
+    for start in range(0, len(order), batch_size):
+        batch = fit.take(order[start:start + batch_size])
         batch.obs = perturb_inputs(model, batch.obs, tc.robust, gen)
         weights = plan.weights(batch.targets, batch.masks)
         t_max = batch.obs.shape[1]
@@ -170,8 +173,8 @@ def _train_epoch(model, optimizer, fit: PaddedEpisodes, tc, window: int | None, 
             obs, init, targets = batch.obs[:, s:s + step], batch.is_init[:, s:s + step], batch.targets[:, s:s + step]
             w = None if weights is None else weights[:, s:s + step]
             se, n, outs = objective_loss(model, obs, init, state, targets, masks, w, plan)
-            if float(tc.robust.self_feedback) > 0:  # the same targets from inputs that carry its own predictions
-                fed = feed_back(obs, outs[0][ACTION].detach(), float(tc.robust.self_feedback), int(tc.horizon), gen)
+            if self_feedback > 0:  # the same targets from inputs that carry its own predictions
+                fed = feed_back(obs, outs[0][ACTION].detach(), self_feedback, horizon, gen)
                 e, m = squared_error(model, predicted_chunk(model, run_sequence(model, fed, init, state)), targets,
                                      masks, w)
                 se, n = se + e, n + m
@@ -179,8 +182,8 @@ def _train_epoch(model, optimizer, fit: PaddedEpisodes, tc, window: int | None, 
             optimizer.zero_grad(set_to_none=True)
             (se / n).backward()
             se = se.detach()
-            if tc.grad_clip is not None:
-                norms.append(float(torch.nn.utils.clip_grad_norm_(params, tc.grad_clip)))
+            if grad_clip is not None:
+                norms.append(float(torch.nn.utils.clip_grad_norm_(params, grad_clip)))
             else:
                 norms.append(float(torch.nn.utils.get_total_norm([p.grad for p in params if p.grad is not None])))
             optimizer.step()
