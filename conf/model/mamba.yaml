@@ -1,14 +1,14 @@
 # Mamba motion encoder (paper section III): linear 16 -> d_model, n_blocks Mamba blocks,
 # 3 output linear layers; selective SSM with a low-dimensional state. The configuration the
-# selection protocol chose (+experiment=select, docs/findings.md): the paper's
-# (model=mamba_paper) at twice its width (d_model 32) without the output dropout, no robustness
-# measure (robust=none), motion targets over 20-period chunks (objective=motion_chunk).
+# selection protocol chose (+experiment=select, docs/results/selection.md): the paper's
+# (model=mamba_paper) without the output dropout, motion targets over 20-period chunks
+# (objective=motion_chunk).
 defaults:
   - override /objective@_global_.objective: motion_chunk  # chosen on validation trials
 _target_: ssm_imitation.models.Mamba
 obs_dim: 16        # model input values (follower pos rad, torque N*m)
 act_dim: 16        # model output values (leader pos rad, torque N*m)
-d_model: 32        # width after the input linear layer (the paper: 16)
+d_model: 16        # width after the input linear layer
 n_blocks: 1        # residual Mamba blocks
 d_state: 4         # SSM state dimension per inner channel (the paper's "SSM dimension")
 d_conv: 4          # causal depthwise conv kernel (steps)

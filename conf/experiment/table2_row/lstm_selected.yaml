@@ -1,7 +1,9 @@
 # @package _global_
-# Table II row: lstm, the configuration chosen on validation trials (docs/findings.md, "What was
-# tried"): the paper's LSTM (hidden 50, dropout 0.25) with motion targets over 20-period chunks.
+# Table II row: lstm, the configuration the selection protocol chose on validation trials
+# (+experiment=select, docs/results/selection.md): the paper's LSTM at twice its width (hidden
+# 100), dropout 0.25, the paper's absolute targets.
 defaults:
   - /model: lstm
   - override /window: w20
-  - override /objective: motion_chunk
+model:
+  hidden: 100
