@@ -80,7 +80,8 @@ def write_selection_report(sweep_dir: str | Path, out: str | Path | None = None)
     lines = ["# Selection protocol", "",
              f"Built by `python -m ssm_imitation.report {sweep_dir.name}` from {len(runs)} finished runs. Candidates "
              "are judged by closed-loop success on validation trials (seeds of their own, disjoint from the test "
-             "trials and the demonstrations); ties by the best validation loss. The choice is the first row.", ""]
+             "trials and the demonstrations); ties go to the trials that got further (the mean furthest phase), "
+             "then to the lower best validation loss. The choice is the first row.", ""]
     chosen = choices(runs)
     for enc, c in chosen.items():
         scenes = sorted({(r.config.get("scene") or {}).get("name", "varied") for by in c["candidates"].values()
