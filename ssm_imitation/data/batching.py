@@ -80,6 +80,9 @@ class PaddedEpisodes:
         if device is not None:
             self.padded = self.padded.to(device)
 
+    def __len__(self) -> int:
+        return len(self.padded.lengths)
+
     def take(self, rows: list[int]) -> EpisodeBatch:
         """The batch of episodes `rows` (indices into the episodes given), padded to their longest."""
         p = self.padded

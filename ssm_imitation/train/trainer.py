@@ -152,7 +152,7 @@ def _train_epoch(model, optimizer, fit: PaddedEpisodes, tc, window: int | None, 
     global gradient norm before clipping and the number of optimiser steps (one per window of
     `window` steps, None: whole episodes)."""
     model.train()
-    order = torch.randperm(len(fit.padded.lengths), generator=gen).tolist()
+    order = torch.randperm(len(fit), generator=gen).tolist()
     total, count = 0.0, 0
     norms = []
     params = [p for p in model.parameters() if p.requires_grad]
