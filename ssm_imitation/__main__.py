@@ -187,7 +187,7 @@ def _stages(cfg: DictConfig, run_dir: Path, choices: dict, key: str, folder: Pat
     from ssm_imitation.train import train
     from ssm_imitation.train.checkpoint import borrow_training
 
-    seed, stages, figures = int(cfg.seed), set(cfg.stages), bool(cfg.get("figures", True))
+    seed, stages, figures = int(cfg.seed), set(cfg.stages), bool(cfg.figures)
     logger = _logger(cfg, run_dir, choices)  # after the acceptance: it makes <run>/logs
     if "train" in stages:
         lender = borrow_training(run_dir, key, share_from) if share_from is not None else None

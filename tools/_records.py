@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import re
-import subprocess
 import sys
 from datetime import datetime, timezone
 from pathlib import Path
@@ -19,25 +18,6 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 RECORDS = ROOT / "benchmarks"
 _TARGET = re.compile(r"^\s*(<=|>=|<|>)\s*([-+0-9.eE]+)\s*$")
-
-
-def machine() -> dict:
-    """The machine and the versions a figure depends on."""
-    from ssm_imitation.report.pages import machine_info
-
-    return machine_info()
-
-
-def commit() -> str | None:
-    """The repository's commit (with "+changes" when the tree differs from it), None outside git."""
-    try:
-        sha = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                             check=True).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, check=True).stdout.strip()
-        return sha + ("+changes" if dirty else "")
-    except (OSError, subprocess.CalledProcessError):
-        return None
 
 
 def met(value: float, target: str | None) -> bool | None:
@@ -59,14 +39,13 @@ def row(figure: str, value: float, unit: str, reference: str, target: str | None
 
 def write_record(bench: str, rows: list[dict], argv: list[str] | None = None) -> Path:
     """Write benchmarks/<bench>.json (atomically) and print where."""
+    from ssm_imitation.files import atomic_write_text
+    from ssm_imitation.report.pages import commit, machine_info  # the results pages' own header facts
+
     argv = sys.argv[1:] if argv is None else argv
     record = {"bench": bench, "command": " ".join(["python", f"tools/{Path(sys.argv[0]).name}", *argv]),
               "commit": commit(), "date": datetime.now(timezone.utc).replace(microsecond=0).isoformat(),
-              "machine": machine(), "rows": rows}
-    RECORDS.mkdir(exist_ok=True)
-    path = RECORDS / f"{bench}.json"
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(record, indent=1) + "\n")
-    tmp.replace(path)
+              "machine": machine_info(), "rows": rows}
+    path = atomic_write_text(RECORDS / f"{bench}.json", json.dumps(record, indent=1) + "\n")
     print(f"record: {path.relative_to(ROOT)}")
     return path

@@ -326,8 +326,9 @@ def evaluate_online(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cf
     `demos` (a `Demos`, or None) gives the demonstration seeds (kept apart from the trials') and the
     references of the trajectory metrics; `label` names the row (`model_label`). Writes under
     `run_dir/online/`: `table.md` (Table II row + details), `trials.csv` / `trials.json` (per
-    trial), `summary.json`, `reference_vs_follower.png` and `envelope.png` with `figures`, and `trial.mp4` when `evaluate.video`
-    (also given to `logger`, a TorchRL logger, as the video "online/trial"). Returns the summary dict.
+    trial), `summary.json`, with `figures` `reference_vs_follower.png` and `envelope.png`, and
+    `trial.mp4` when `evaluate.video` (also given to `logger`, a TorchRL logger, as the video
+    "online/trial"). Returns the summary dict.
     """
     ev = evaluate_cfg
     period = execution_period(task_cfg.control_period, ev.control_period)
