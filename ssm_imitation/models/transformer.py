@@ -37,13 +37,15 @@ def sinusoidal_positions(n: int, d: int) -> torch.Tensor:
     return table.float()
 
 
-def _last_rows(layer: nn.TransformerEncoderLayer, h: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """What the pre-LN `layer` outputs for the last rows of h [N, L, d]: their number is the query
-    length of `mask` [N * heads, n_out, L] (additive). Keys and values are all L rows; the same
-    weights, dropouts and activation as `layer(h, src_mask=full mask)[:, -n_out:]`."""
-    n_out = mask.shape[1]
+def _last_rows(layer: nn.TransformerEncoderLayer, h: torch.Tensor, mask: torch.Tensor | None, n_out: int,
+               causal: bool = False) -> torch.Tensor:
+    """What the pre-LN `layer` outputs for the last `n_out` rows of h [N, L, d]: keys and values are
+    all L rows, `mask` (additive, [N * heads, n_out, L]) or, with `causal`, the causal mask (n_out = L)
+    or none (n_out = 1: the last row sees every row). The same weights, dropouts and activation as
+    `layer(h, src_mask=full mask)[:, -n_out:]`."""
     kv = layer.norm1(h)
-    attn = layer.self_attn(kv[:, -n_out:], kv, kv, attn_mask=mask, need_weights=False)[0]
+    attn = layer.self_attn(kv[:, -n_out:], kv, kv, attn_mask=mask, need_weights=False,
+                           is_causal=causal and n_out > 1)[0]
     x = h[:, -n_out:] + layer.dropout1(attn)
     return x + layer.dropout2(layer.linear2(layer.dropout(layer.activation(layer.linear1(layer.norm2(x))))))
 
@@ -81,18 +83,25 @@ class Transformer(Encoder):
         """
         n, length, _ = rows.shape
         idx = torch.arange(length, device=rows.device)
-        valid = idx >= row_start
         pos = (idx - row_start).clamp(0, self.capacity - 1)
         h = self.inp(rows) + self.positions[pos].to(rows.dtype)
+        *early, last = self.layers.layers
+        if (n_out in (1, length) and not torch.compiler.is_compiling()
+                and not bool(row_start.any())):  # every row valid, one window from row 0: plain causal
+            # attention, which SDPA applies itself (is_causal: no mask built, masked blocks skipped)
+            causal = torch.ones(length, length, dtype=torch.bool, device=rows.device).tril_().logical_not_()
+            for layer in early:
+                h = layer(h, src_mask=causal, is_causal=True)
+            return self.head(self.layers.norm(_last_rows(last, h, None if n_out == 1 else causal, n_out, True)))
+        valid = idx >= row_start
         allowed = (idx[None, :, None] >= idx[None, None, :]) & valid[:, None, :] & (row_start[:, :, None] == row_start[:, None, :])
         allowed = allowed | torch.eye(length, dtype=torch.bool, device=rows.device)  # invalid rows see themselves: no NaN
         # additive mask as nn.TransformerEncoder makes it from a bool one: -inf = may not attend
         mask = torch.zeros(allowed.shape, dtype=h.dtype, device=rows.device).masked_fill_(~allowed, float("-inf"))
         mask = mask.repeat_interleave(self.n_heads, dim=0)
-        *early, last = self.layers.layers
         for layer in early:
             h = layer(h, src_mask=mask)
-        return self.head(self.layers.norm(_last_rows(last, h, mask[:, -n_out:])))
+        return self.head(self.layers.norm(_last_rows(last, h, mask[:, -n_out:], n_out)))
 
     def _sequence(self, x, reset, state):
         nb, nt, _ = x.shape
