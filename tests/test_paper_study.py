@@ -113,3 +113,19 @@ def test_a_killed_study_run_again_redoes_no_finished_run(quick_study, tmp_path):
     assert again.returncode == 0, err[-3000:]
     assert {d: (d / "model.safetensors").stat().st_mtime_ns for d in done} == done
     assert len(list(sweep.glob("*/report.md"))) == len(study_jobs(compose(["+experiment=paper", "scale=quick", only]).study))
+
+
+def test_the_pace_of_a_row_pools_its_seeds_and_skips_trials_that_never_reached_a_phase(tmp_path):
+    from ssm_imitation.report.paper import _pace
+    from ssm_imitation.report.study_runs import StudyRun
+
+    runs = []
+    for seed, rows in enumerate((["3.0,4.0,", "5.0,,"], ["4.5,6.0,9.0"])):
+        folder = tmp_path / f"run{seed}"
+        (folder / "online").mkdir(parents=True)
+        (folder / "online" / "trials.csv").write_text("t_reached,t_grasped,t_released\n" + "\n".join(rows) + "\n")
+        runs.append(StudyRun(folder.name, folder, (), {}, {}))
+    pace = _pace(runs)
+    assert list(pace) == ["reached", "grasped", "released"]  # the phases' order, not alphabetical
+    assert pace == {"reached": (4.5, 3), "grasped": (5.0, 2), "released": (9.0, 1)}
+    assert _pace([StudyRun("none", tmp_path / "none", (), {}, {})]) == {}  # a run without trials

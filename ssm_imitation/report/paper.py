@@ -170,6 +170,15 @@ def _tally(rs: list[StudyRun], key: str) -> str:
     return ", ".join(f"{k} {v}" for k, v in total.items() if v) or "–"
 
 
+def _pace(rs: list[StudyRun]) -> dict[str, tuple[float, int] | None]:
+    """Phase -> (median first time s, how many trials reached it; None: none did), pooled over the runs `rs`."""
+    times: dict[str, list[float]] = defaultdict(list)
+    for r in rs:
+        for phase, ts in r.phase_times().items():
+            times[phase] += ts
+    return {p: (float(np.median(ts)), len(ts)) if ts else None for p, ts in times.items()}
+
+
 def scene_of(r: StudyRun) -> str:
     """The scene option a run was trialled on (runs recorded before the scene group: varied)."""
     return (r.config.get("scene") or {}).get("name", "varied")
@@ -229,6 +238,17 @@ def table2_scene(rep: Report, runs: list[StudyRun], scene: str) -> None:
                          for m in ("radius", "angle", "torque")]
                 rep.add(f"| {TABLE2_LABELS[row]} | {TASK_TITLES[t]} | {_tally(rs, 'failures')} | {_tally(rs, 'phases')} "
                         f"| " + " | ".join(cells) + " |")
+    pace = {(row, t): _pace(_online(runs, row, t)) for row in rows for t in t2["tasks"]}
+    phases = list(dict.fromkeys(p for times in pace.values() for p in times))
+    if phases:
+        rep.add("", "How fast the trials went (pooled over seeds): the median time (s) at which the trials that "
+                "reached a phase first reached it, and in brackets how many did. A policy that succeeds moves at "
+                "about the demonstrations' pace (the blind replays'); a slower one reaches each phase later.", "",
+                "| model | task | " + " | ".join(phases) + " |", "|---|---|" + "---|" * len(phases))
+        for (row, t), times in pace.items():
+            if times:
+                rep.add(f"| {TABLE2_LABELS[row]} | {TASK_TITLES[t]} | "
+                        + " | ".join(f"{times[p][0]:.1f} ({times[p][1]})" if times.get(p) else "–" for p in phases) + " |")
     rep.add("")
     plt = _figure("table2")
     fig, axes = plt.subplots(1, len(t2["tasks"]), figsize=(6 * len(t2["tasks"]), 0.45 * len(rows) + 1.5), squeeze=False)

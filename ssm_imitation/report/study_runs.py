@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,6 +47,19 @@ class StudyRun:
         return {"radius": nan if radius is None else radius,
                 "angle": float(np.median(g["angle_gain_median"])) if g.get("angle_gain_median") else nan,
                 "torque": float(np.median(g["torque_gain_median"])) if g.get("torque_gain_median") else nan}
+
+    def phase_times(self) -> dict[str, list[float]]:
+        """Phase -> the first times (s) at which the run's test trials reached it, in the phases'
+        order, from the `t_<phase>` columns of `online/trials.csv` (a trial that never reached a
+        phase has none there); {} where the run has no such file."""
+        path = self.folder / "online" / "trials.csv"
+        if not path.is_file():
+            return {}
+        with path.open(newline="") as f:
+            reader = csv.DictReader(f)
+            rows = list(reader)
+            phases = [c for c in reader.fieldnames or () if c.startswith("t_")]
+        return {c[2:]: [float(row[c]) for row in rows if row[c] not in ("", "None")] for c in phases}
 
     @property
     def seed(self) -> int:
