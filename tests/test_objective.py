@@ -197,3 +197,50 @@ def _synthetic(cfg):
     if key not in _SETS:
         _SETS[key] = write_synthetic_demos(cfg, [30, 34, 38, 30, 42, 36, 31, 40])
     return _SETS[key]
+
+
+@pytest.mark.parametrize("name", list(ENCODERS))
+def test_the_head_refit_is_the_least_squares_optimum_of_the_teacher_forced_loss(name, tmp_path):
+    """Only the head's last layer changes, the loss does not rise, and its gradient there is zero."""
+    from ssm_imitation.train.refit import last_linear, refit_head
+
+    cfg = compose(["+model=mamba", f"data.root={tmp_path}", "collect.n_demos=8", "collect.n_train=6"])
+    batch = make_batch(_synthetic(cfg).episodes("train"), 1, CHUNK)
+    batch.obs, batch.targets = batch.obs.double(), batch.targets.double()
+    model = _motion_model(name)
+    layer = last_linear(model)
+    others = {k: v.clone() for k, v in model.state_dict().items() if not k.startswith(_prefix(model, layer))}
+    plan = LossPlan(1)
+
+    def loss():
+        se, n, _ = objective_loss(model, batch.obs, batch.is_init, {}, batch.targets, batch.masks, None, plan)
+        return se / n
+
+    with torch.no_grad():
+        before = float(loss())
+    refit_head(model, batch)
+    after = loss()
+    grads = torch.autograd.grad(after, [layer.weight, layer.bias])
+    assert float(after.detach()) < before
+    assert max(float(g.abs().max()) for g in grads) < 1e-9
+    assert all(torch.equal(v, model.state_dict()[k]) for k, v in others.items())
+
+
+def _prefix(model, layer) -> str:
+    return next(name for name, module in model.named_modules() if module is layer) + "."
+
+
+def test_a_refit_run_keeps_its_refit_when_run_again(tmp_path):
+    from ssm_imitation import load_policy
+
+    cfg = compose(["+model=mamba_paper", f"data.root={tmp_path / 'demos'}", "collect.n_demos=8", "collect.n_train=6",
+                   "train.epochs=2", "objective=motion_chunk_refit", "objective.chunk=3"])
+    demos = _synthetic(cfg)
+    run = tmp_path / "run"
+    first = train(cfg.train, cfg.model, cfg.window, demos, run, seed=0, key=train_key(cfg), record=resolved(cfg),
+                  objective=cfg.objective)
+    assert first.best_val_loss < min(h["val_loss"] for h in first.history)  # the refit lowered it
+    again = train(cfg.train, cfg.model, cfg.window, demos, run, seed=0, key=train_key(cfg), record=resolved(cfg),
+                  objective=cfg.objective)
+    assert again.best_val_loss == first.best_val_loss
+    assert all(torch.equal(a, b) for a, b in zip(load_policy(run).state_dict().values(), first.model.state_dict().values()))

@@ -85,8 +85,8 @@ def test_the_selection_probes_exactly_the_runs_its_tables_read(tmp_path):
     assert len(rows) == 4 + 5 and all(line.count("1.50 / 1.50") == 1 for line in rows), rows
     candidates = [line for line in text[:text.index("## Each robustness measure alone")].splitlines()
                   if line.startswith("| `") and "1.50 / 1.50" in line]
-    assert len(candidates) == 4 + 1 + 4  # the grids' paper candidates, bi_act's, mamba_paper's objectives
-    assert sum("evaluate.stability_every=null" not in j.overrides for j in jobs) == (4 + 1 + 4 + 5) * 2
+    assert len(candidates) == 4 + 1 + 5  # the grids' paper candidates, bi_act's, mamba_paper's objectives
+    assert sum("evaluate.stability_every=null" not in j.overrides for j in jobs) == (4 + 1 + 5 + 5) * 2
 
 
 def test_a_probe_on_a_value_the_block_does_not_sweep_is_refused():

@@ -21,6 +21,8 @@
   arm velocity at the target (|a_t| over its mean over the fitting demos, capped at 4): the steps
   where the motion changes (a grasp, a stop, a reversal), which a policy that copies the follower
   cannot predict, count more (after Wen et al., keyframe-focused imitation, 2021). 0 = off.
+- `refit_head` (absent: off): after training, the head's last layer refit by least squares
+  (`train/refit.py`), undoing the shrinkage that output dropout trains into it.
 """
 
 from __future__ import annotations

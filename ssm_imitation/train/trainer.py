@@ -41,6 +41,7 @@ from ssm_imitation.seeding import derive_seed, numpy_rng
 from ssm_imitation.policy.checkpoint import MODEL_FILE, build_model, save_checkpoint
 from ssm_imitation.train.checkpoint import TRAIN_STATE_FILE, check_train_state, load_train_state, save_train_state
 from ssm_imitation.train.device import resolve_device
+from ssm_imitation.train.refit import refit_head
 from ssm_imitation.train.objective import (
     ARM_ANGLES,
     LossPlan,
@@ -377,6 +378,13 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
         plot_loss_curve(history, run_dir / LOSS_PNG)
 
     model.load_state_dict(best["weights"])
+    if objective is not None and objective.get("refit_head", False) and not best.get("refit"):
+        every = fit_batches.padded  # the fitting demos, one batch
+        refit_head(model, every, plan.weights(every.targets, every.masks))
+        best = {**best, "val_loss": validation_loss(model, val_batch, plan), "weights": _on_cpu(model.state_dict()),
+                "refit": True}
+        log.info("head refit by least squares: val %.5f", best["val_loss"])
+        checkpoint()
     model.cpu().eval()  # executed on the CPU (Mamba's fused step kernel) whatever it trained on
     log.info("trained %d epochs, best val %.5f at epoch %d", len(history), best["val_loss"], best["epoch"])
     return TrainResult(model=model, checkpoint=run_dir / MODEL_FILE, history=history, best_epoch=best["epoch"],

@@ -1,0 +1,61 @@
+"""The head refit (`objective.refit_head`): the last linear layer of an encoder's head set to the
+least-squares solution of the teacher-forced loss, after training.
+
+Dropout before a linear layer trains it as a ridge regression (Wager, Wang and Liang, "Dropout
+training as adaptive regularization", 2013): the fitted outputs shrink toward the targets' mean.
+In eval mode the dropout is off but the shrunk weights stay, and a policy whose outputs are its
+motion moves slower than the demonstrations it learned from. The refit keeps every other weight
+and solves for the last layer on the features the network computes in eval mode: the same
+squared error the training minimised (normalised signals, the chunk's rows, the loss weights of
+`LossPlan`), on the fitting demonstrations, teacher-forced (pass 1 of a `rollout`).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from ssm_imitation.data.batching import EpisodeBatch
+from ssm_imitation.models.sequence import run_sequence
+
+
+def last_linear(model) -> nn.Linear:
+    """The layer the refit sets: `model.head`, or its last module (a Sequential ending in a Linear)."""
+    head = model.head
+    layer = head[-1] if isinstance(head, nn.Sequential) else head
+    if not isinstance(layer, nn.Linear):
+        raise TypeError(f"{type(model).__name__}'s head does not end in a Linear layer: {type(layer).__name__}")
+    return layer
+
+
+def refit_head(model, batch: EpisodeBatch, weights: torch.Tensor | None = None) -> None:
+    """Set the last layer of `model`'s head to the weighted least-squares fit of the normalised
+    targets of `batch` (whole episodes; `weights` [B, T, chunk] or None) on its inputs in eval
+    mode; each chunk row on the steps that have it. The model is left in eval mode."""
+    layer = last_linear(model)
+    inputs = []
+    hook = layer.register_forward_hook(lambda _, args, __: inputs.append(args[0].detach()))
+    model.eval()
+    try:
+        with torch.no_grad():
+            run_sequence(model, batch.obs, batch.is_init, {})
+    finally:
+        hook.remove()
+    nb, nt = batch.obs.shape[:2]
+    z = inputs[0].reshape(nb, nt, -1).double()
+    z = torch.cat([z, torch.ones(nb, nt, 1, dtype=z.dtype, device=z.device)], dim=-1)  # the bias column
+    k, a = model.chunk, model.act_dim
+    # what the network's output must be: the target less the follower share, normalised (Encoder.denormalize_action)
+    base = batch.obs.double() @ model.act_base.double().T
+    goal = ((batch.targets.double() - base[:, :, None, :]) - model.act_mean.double().view(k, a)) \
+        / model.act_std.double().view(k, a)
+    weight, bias = layer.weight.detach().double().clone(), layer.bias.detach().double().clone()
+    for j in range(k):
+        rows = batch.masks[:, :, j]
+        w = torch.ones(int(rows.sum()), 1, dtype=z.dtype, device=z.device) if weights is None \
+            else weights[:, :, j][rows].double()[:, None]
+        sol = torch.linalg.lstsq(z[rows] * w.sqrt(), goal[:, :, j][rows] * w.sqrt()).solution  # [features + 1, a]
+        weight[j * a:(j + 1) * a], bias[j * a:(j + 1) * a] = sol[:-1].T, sol[-1]
+    with torch.no_grad():
+        layer.weight.copy_(weight)
+        layer.bias.copy_(bias)
