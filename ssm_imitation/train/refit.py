@@ -41,21 +41,26 @@ def refit_head(model, batch: EpisodeBatch, weights: torch.Tensor | None = None) 
             run_sequence(model, batch.obs, batch.is_init, {})
     finally:
         hook.remove()
+    # solved on the CPU in float64 by SVD (gelsd): a final LayerNorm makes the inputs and the bias
+    # column linearly dependent, which the SVD's minimum-norm solution handles
+    cpu = torch.device("cpu")
     nb, nt = batch.obs.shape[:2]
-    z = inputs[0].reshape(nb, nt, -1).double()
-    z = torch.cat([z, torch.ones(nb, nt, 1, dtype=z.dtype, device=z.device)], dim=-1)  # the bias column
+    z = inputs[0].reshape(nb, nt, -1).to(cpu, torch.float64)
+    z = torch.cat([z, torch.ones(nb, nt, 1, dtype=z.dtype)], dim=-1)  # the bias column
     k, a = model.chunk, model.act_dim
+    obs, targets, masks = (t.to(cpu) for t in (batch.obs, batch.targets, batch.masks))
     # what the network's output must be: the target less the follower share, normalised (Encoder.denormalize_action)
-    base = batch.obs.double() @ model.act_base.double().T
-    goal = ((batch.targets.double() - base[:, :, None, :]) - model.act_mean.double().view(k, a)) \
-        / model.act_std.double().view(k, a)
-    weight, bias = layer.weight.detach().double().clone(), layer.bias.detach().double().clone()
+    base = obs.double() @ model.act_base.to(cpu, torch.float64).T
+    goal = ((targets.double() - base[:, :, None, :]) - model.act_mean.to(cpu, torch.float64).view(k, a)) \
+        / model.act_std.to(cpu, torch.float64).view(k, a)
+    weight = torch.empty(layer.weight.shape, dtype=torch.float64)
+    bias = torch.empty(layer.bias.shape, dtype=torch.float64)
     for j in range(k):
-        rows = batch.masks[:, :, j]
-        w = torch.ones(int(rows.sum()), 1, dtype=z.dtype, device=z.device) if weights is None \
-            else weights[:, :, j][rows].double()[:, None]
-        sol = torch.linalg.lstsq(z[rows] * w.sqrt(), goal[:, :, j][rows] * w.sqrt()).solution  # [features + 1, a]
-        weight[j * a:(j + 1) * a], bias[j * a:(j + 1) * a] = sol[:-1].T, sol[-1]
+        rows = masks[:, :, j]
+        w = torch.ones(int(rows.sum()), 1, dtype=z.dtype) if weights is None \
+            else weights[:, :, j][rows].to(cpu, torch.float64)[:, None]
+        sol = torch.linalg.lstsq(z[rows] * w.sqrt(), goal[:, :, j][rows] * w.sqrt(), driver="gelsd").solution
+        weight[j * a:(j + 1) * a], bias[j * a:(j + 1) * a] = sol[:-1].T, sol[-1]  # sol: [features + 1, a]
     with torch.no_grad():
         layer.weight.copy_(weight)
         layer.bias.copy_(bias)
