@@ -243,7 +243,8 @@ def table2_scene(rep: Report, runs: list[StudyRun], scene: str) -> None:
     if phases:
         rep.add("", "How fast the trials went (pooled over seeds): the median time (s) at which the trials that "
                 "reached a phase first reached it, and in brackets how many did. A policy that succeeds moves at "
-                "about the demonstrations' pace (the blind replays'); a slower one reaches each phase later.", "",
+                "about the demonstrations' pace (the blind replays'; a row at 4x speed runs four times faster by "
+                "design); a slower one reaches each phase later.", "",
                 "| model | task | " + " | ".join(phases) + " |", "|---|---|" + "---|" * len(phases))
         for (row, t), times in pace.items():
             if times:
