@@ -20,12 +20,11 @@ from pathlib import Path
 
 import torch
 from omegaconf import OmegaConf
-from tensordict import TensorDict
-from torchrl.modules import set_recurrent_mode
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from ssm_imitation.data import demo_folder, load_demos  # noqa: E402
-from ssm_imitation.keys import ACTION, IS_INIT, OBSERVATION  # noqa: E402
+from ssm_imitation.data.batching import make_batch  # noqa: E402
+from ssm_imitation.models.sequence import eval_pass  # noqa: E402
 from ssm_imitation.policy.checkpoint import load_policy  # noqa: E402
 from ssm_imitation.train.objective import ARM_ANGLES, predicted_chunk  # noqa: E402
 
@@ -34,21 +33,14 @@ ROWS = (0, 4, 9, 14, 19)
 
 def motion_slopes(model, episodes, horizon: int) -> list[float]:
     """Per chunk row, the through-origin slope of the predicted arm motion on the demonstrated one."""
-    num, den = torch.zeros(model.chunk, dtype=torch.float64), torch.zeros(model.chunk, dtype=torch.float64)
-    for ep in episodes:
-        obs = ep[OBSERVATION][None].to(model.float_dtype)
-        n = obs.shape[1]
-        init = torch.zeros(1, n, 1, dtype=torch.bool)
-        init[:, 0] = True
-        with torch.no_grad(), set_recurrent_mode(True):
-            pred = predicted_chunk(model, model(TensorDict({OBSERVATION: obs, IS_INIT: init}, [1, n])))[0].double()
-        follower, leader = obs[0, :, ARM_ANGLES].double(), ep[ACTION][:, ARM_ANGLES].double()
-        for j in range(model.chunk):
-            m = n - horizon - j
-            if m > 0:
-                shown = leader[horizon + j:horizon + j + m] - follower[:m]
-                num[j] += ((pred[:m, j, ARM_ANGLES] - follower[:m]) * shown).sum()
-                den[j] += (shown * shown).sum()
+    batch = make_batch(episodes, horizon, model.chunk)
+    pred = predicted_chunk(model, eval_pass(model, batch.obs.to(model.float_dtype), batch.is_init))
+    follower = batch.obs[..., None, ARM_ANGLES].double()  # [B, T, 1, 7]
+    shown = (batch.targets[..., ARM_ANGLES].double() - follower)[batch.masks]  # [steps with row j, 7] per row
+    said = (pred[..., ARM_ANGLES].double() - follower)[batch.masks]
+    rows = torch.nonzero(batch.masks)[:, 2]  # the chunk row of each masked entry
+    num = torch.zeros(model.chunk, dtype=torch.float64).index_add_(0, rows, (said * shown).sum(-1))
+    den = torch.zeros(model.chunk, dtype=torch.float64).index_add_(0, rows, (shown * shown).sum(-1))
     return (num / den).tolist()
 
 

@@ -16,7 +16,7 @@ import torch
 from torch import nn
 
 from ssm_imitation.data.batching import EpisodeBatch
-from ssm_imitation.models.sequence import run_sequence
+from ssm_imitation.models.sequence import eval_pass
 
 
 def last_linear(model) -> nn.Linear:
@@ -31,31 +31,27 @@ def last_linear(model) -> nn.Linear:
 def refit_head(model, batch: EpisodeBatch, weights: torch.Tensor | None = None) -> None:
     """Set the last layer of `model`'s head to the weighted least-squares fit of the normalised
     targets of `batch` (whole episodes; `weights` [B, T, chunk] or None) on its inputs in eval
-    mode; each chunk row on the steps that have it. The model is left in eval mode."""
+    mode; each chunk row on the steps that have it."""
     layer = last_linear(model)
     inputs = []
     hook = layer.register_forward_hook(lambda _, args, __: inputs.append(args[0].detach()))
-    model.eval()
     try:
-        with torch.no_grad():
-            run_sequence(model, batch.obs, batch.is_init, {})
+        eval_pass(model, batch.obs, batch.is_init)
     finally:
         hook.remove()
+    with torch.no_grad():  # what the network's output must be: the target less the follower share, normalised
+        goal = model.normalize_action(batch.targets - (batch.obs @ model.act_base.T).unsqueeze(-2))
     # solved on the CPU in float64 by SVD (gelsd): a final LayerNorm makes the inputs and the bias
     # column linearly dependent, which the SVD's minimum-norm solution handles
     cpu = torch.device("cpu")
     nb, nt = batch.obs.shape[:2]
     z = inputs[0].reshape(nb, nt, -1).to(cpu, torch.float64)
     z = torch.cat([z, torch.ones(nb, nt, 1, dtype=z.dtype)], dim=-1)  # the bias column
-    k, a = model.chunk, model.act_dim
-    obs, targets, masks = (t.to(cpu) for t in (batch.obs, batch.targets, batch.masks))
-    # what the network's output must be: the target less the follower share, normalised (Encoder.denormalize_action)
-    base = obs.double() @ model.act_base.to(cpu, torch.float64).T
-    goal = ((targets.double() - base[:, :, None, :]) - model.act_mean.to(cpu, torch.float64).view(k, a)) \
-        / model.act_std.to(cpu, torch.float64).view(k, a)
+    goal, masks = goal.to(cpu, torch.float64), batch.masks.to(cpu)
+    a = model.act_dim
     weight = torch.empty(layer.weight.shape, dtype=torch.float64)
     bias = torch.empty(layer.bias.shape, dtype=torch.float64)
-    for j in range(k):
+    for j in range(model.chunk):
         rows = masks[:, :, j]
         w = torch.ones(int(rows.sum()), 1, dtype=z.dtype) if weights is None \
             else weights[:, :, j][rows].to(cpu, torch.float64)[:, None]
