@@ -3,6 +3,8 @@ ensembling, and the loss through the closed loop; each the same for every encode
 
 from __future__ import annotations
 
+import copy
+
 import math
 
 import pytest
@@ -183,7 +185,7 @@ def test_objective_options_train_every_encoder_and_execute(tmp_path):
 
 
 def test_a_blind_replay_refuses_a_learned_objective():
-    for override in ("objective=motion", "objective.chunk=4", "objective.rollout=3"):
+    for override in ("objective=motion", "objective.chunk=4", "objective.rollout=3", "+objective.refit_head=all"):
         cfg = compose(["+model=replay", override])
         with pytest.raises(InvalidConfig, match="blind replay"):
             validate_config(cfg, {"model": "replay"})
@@ -226,15 +228,42 @@ def test_the_head_refit_is_the_least_squares_optimum_of_the_teacher_forced_loss(
     assert all(torch.equal(v, model.state_dict()[k]) for k, v in others.items())
 
 
+@pytest.mark.parametrize("name", list(ENCODERS))
+def test_an_arm_angles_refit_sets_the_arm_rows_of_the_full_refit_and_keeps_the_rest(name, tmp_path):
+    """refit_head=arm_angles: each chunk row's arm-angle outputs get the weights a full refit gives
+    them (least squares solves each output alone); the gripper and torque outputs keep theirs."""
+    from ssm_imitation.train.objective import ARM_ANGLES
+    from ssm_imitation.train.refit import last_linear, refit_head
+
+    cfg = compose(["+model=mamba", f"data.root={tmp_path}", "collect.n_demos=8", "collect.n_train=6"])
+    batch = make_batch(_synthetic(cfg).episodes("train"), 1, CHUNK)
+    batch.obs, batch.targets = batch.obs.double(), batch.targets.double()
+    model = _motion_model(name)
+    full = copy.deepcopy(model)
+    trained = {k: v.clone() for k, v in last_linear(model).state_dict().items()}
+    refit_head(model, batch, outputs="arm_angles")
+    refit_head(full, batch, outputs="all")
+    arm = torch.zeros(model.act_dim, dtype=torch.bool)
+    arm[ARM_ANGLES] = True
+    arm = arm.repeat(CHUNK)
+    for key in ("weight", "bias"):
+        got, want, before = last_linear(model).state_dict()[key], last_linear(full).state_dict()[key], trained[key]
+        assert torch.allclose(got[arm], want[arm], rtol=1e-4, atol=1e-5)
+        assert torch.equal(got[~arm], before[~arm]) and not torch.allclose(got[arm], before[arm])
+    with pytest.raises(ValueError, match="refit outputs must be one of all, arm_angles"):
+        refit_head(model, batch, outputs="gripper")
+
+
 def _prefix(model, layer) -> str:
     return next(name for name, module in model.named_modules() if module is layer) + "."
 
 
-def test_a_refit_run_keeps_its_refit_when_run_again(tmp_path):
+@pytest.mark.parametrize("preset", ["motion_chunk_refit", "motion_chunk_refit_arm"])
+def test_a_refit_run_keeps_its_refit_when_run_again(preset, tmp_path):
     from ssm_imitation import load_policy
 
     cfg = compose(["+model=mamba_paper", f"data.root={tmp_path / 'demos'}", "collect.n_demos=8", "collect.n_train=6",
-                   "train.epochs=2", "objective=motion_chunk_refit", "objective.chunk=3"])
+                   "train.epochs=2", f"objective={preset}", "objective.chunk=3"])
     demos = _synthetic(cfg)
     run = tmp_path / "run"
     first = train(cfg.train, cfg.model, cfg.window, demos, run, seed=0, key=train_key(cfg), record=resolved(cfg),

@@ -10,7 +10,8 @@
 #                    trusts the oldest predictions more, m < 0 the newest)
 #   rollout          periods of its own commands the loss sees through the closed loop (1 = teacher forcing)
 #   keyframe_weight  extra loss weight of the steps where the leader's motion changes (0 = off)
-#   refit_head       after training, the head's last layer refit by least squares (absent = false)
+#   refit_head       after training, the head's last layer refit by least squares: all outputs, arm_angles
+#                    (the arm's angles only, the gripper and the torques as trained) or none (absent = none)
 # This preset: the paper's literal objective.
 name: absolute
 target: absolute

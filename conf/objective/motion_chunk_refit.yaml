@@ -8,4 +8,4 @@ chunk: 20
 ensemble_decay: 0.05
 rollout: 1
 keyframe_weight: 0.0
-refit_head: true
+refit_head: all

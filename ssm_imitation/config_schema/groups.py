@@ -280,7 +280,8 @@ class Objective(Group):
     ensemble_decay: float  # ensembling weight exp(-m i) of the i-th oldest prediction (m < 0: the newest count more)
     rollout: Size(MAX_ROLLOUT)  # periods of its own commands the loss sees through the closed loop; 1 = teacher forcing
     keyframe_weight: NonNegative = 0.0  # extra loss weight where the leader's motion changes; 0 = off
-    refit_head: bool = False  # after training, the head's last layer refit by least squares (train/refit.py)
+    refit_head: Literal["none", "all", "arm_angles"] = "none"  # after training, the head's last layer refit by
+    # least squares (train/refit.py): every output, or the arm's angles only; none = off
 
 
 class Evaluate(Group):
@@ -509,9 +510,10 @@ def _a_init_needs_mamba(c: dict, choices: dict):
 def _objective_needs_a_trained_encoder(c: dict, choices: dict):
     if c["model"]["_target_"] == "ssm_imitation.models.Replay":
         o = c["objective"]
-        for key, plain in (("target", "absolute"), ("chunk", 1), ("rollout", 1), ("keyframe_weight", 0.0)):
-            if o[key] != plain:
-                yield Problem(f"objective.{key}", o[key], f"must be {plain} for a blind replay (it learns nothing); "
+        for key, plain in (("target", "absolute"), ("chunk", 1), ("rollout", 1), ("keyframe_weight", 0.0),
+                           ("refit_head", "none")):
+            if o.get(key, plain) != plain:
+                yield Problem(f"objective.{key}", o.get(key), f"must be {plain} for a blind replay (it learns nothing); "
                                                           "use objective=absolute")
 
 

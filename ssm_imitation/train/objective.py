@@ -21,8 +21,9 @@
   arm velocity at the target (|a_t| over its mean over the fitting demos, capped at 4): the steps
   where the motion changes (a grasp, a stop, a reversal), which a policy that copies the follower
   cannot predict, count more (after Wen et al., keyframe-focused imitation, 2021). 0 = off.
-- `refit_head` (absent: off): after training, the head's last layer refit by least squares
-  (`train/refit.py`), undoing the shrinkage that output dropout trains into it.
+- `refit_head` (none, all, arm_angles; absent: none): after training, the head's last layer
+  refit by least squares (`train/refit.py`), undoing the shrinkage that output dropout trains
+  into it: every output, or only the arm's joint angles (the gripper and the torques as trained).
 """
 
 from __future__ import annotations

@@ -378,12 +378,13 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
         plot_loss_curve(history, run_dir / LOSS_PNG)
 
     model.load_state_dict(best["weights"])
-    if objective is not None and objective.get("refit_head", False) and not best.get("refit"):
+    refit = "none" if objective is None else str(objective.get("refit_head", "none"))
+    if refit != "none" and not best.get("refit"):
         every = fit_batches.padded  # the fitting demos, one batch
-        refit_head(model, every, plan.weights(every.targets, every.masks))
+        refit_head(model, every, plan.weights(every.targets, every.masks), refit)
         best = {**best, "val_loss": validation_loss(model, val_batch, plan), "weights": _on_cpu(model.state_dict()),
                 "refit": True}
-        log.info("head refit by least squares: val %.5f", best["val_loss"])
+        log.info("head refit by least squares (%s): val %.5f", refit, best["val_loss"])
         checkpoint()
     model.cpu().eval()  # executed on the CPU (Mamba's fused step kernel) whatever it trained on
     log.info("trained %d epochs, best val %.5f at epoch %d", len(history), best["val_loss"], best["epoch"])
