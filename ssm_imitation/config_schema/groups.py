@@ -280,8 +280,7 @@ class Objective(Group):
     ensemble_decay: float  # ensembling weight exp(-m i) of the i-th oldest prediction (m < 0: the newest count more)
     rollout: Size(MAX_ROLLOUT)  # periods of its own commands the loss sees through the closed loop; 1 = teacher forcing
     keyframe_weight: NonNegative = 0.0  # extra loss weight where the leader's motion changes; 0 = off
-    refit_head: Literal["none", "all", "arm_angles"] = "none"  # after training, the head's last layer refit by
-    # least squares (train/refit.py): every output, or the arm's angles only; none = off
+    refit_head: Literal["none", "all", "arm_angles"] = "none"  # the head's last layer refit after training (train/refit.py)
 
 
 class Evaluate(Group):
