@@ -4,7 +4,6 @@ ensembling, and the loss through the closed loop; each the same for every encode
 from __future__ import annotations
 
 import copy
-
 import math
 
 import pytest
@@ -248,7 +247,7 @@ def test_an_arm_angles_refit_sets_the_arm_rows_of_the_full_refit_and_keeps_the_r
     arm = arm.repeat(CHUNK)
     for key in ("weight", "bias"):
         got, want, before = last_linear(model).state_dict()[key], last_linear(full).state_dict()[key], trained[key]
-        assert torch.allclose(got[arm], want[arm], rtol=1e-4, atol=1e-5)
+        assert torch.allclose(got[arm], want[arm], rtol=1e-7, atol=1e-9)
         assert torch.equal(got[~arm], before[~arm]) and not torch.allclose(got[arm], before[arm])
     with pytest.raises(ValueError, match="refit outputs must be one of all, arm_angles"):
         refit_head(model, batch, outputs="gripper")
