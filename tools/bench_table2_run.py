@@ -1,19 +1,16 @@
 """Benchmark: the core time of one paper-scale Table II run, before and after, in one script run.
 
-    python tools/bench_table2_run.py [--encoder mamba|transformer_full] [--before COMMIT] [--repeats 1] [OVERRIDE ...]
+    python tools/bench_table2_run.py [--before 0edf791] [--repeats 1] [OVERRIDE ...]
 
-One Table II run is `python -m ssm_imitation +model=mamba task=case_loading` (`--encoder mamba`) or
-the paper's whole-episode Transformer `+model=transformer window=full evaluate.lpf_tau=0.3
-task=case_loading` (`--encoder transformer_full`) with its demonstrations cached: the stages train (200 epochs), evaluate_offline and evaluate_online (20 test trials, the
+One Table II run is `python -m ssm_imitation +model=mamba task=case_loading` with its demonstrations
+cached: the stages train (200 epochs), evaluate_offline and evaluate_online (20 test trials, the
 loop-gain probes). It runs on this tree and on the tree of commit `--before` (tools/_before.tree,
 each its own process and its own run folder; each collects its demonstration set first, untimed),
 alternating, `--repeats` times, and prints the core time (user + system CPU seconds of the run's
 processes) and the wall time of each, and after / before. The runs compute the same model
 (`model.d_model=32 model.dropout=0.0`, absolute targets, the configuration of the main job at
 0edf791), so the ratio is the code's, not the configuration's. Target: after <= 0.5 x before.
-Writes benchmarks/table2_run.json. The Transformer's run is compared with main before its
-key/value cache (0748556; the same configuration on both trees), no target; writes
-benchmarks/table2_run_transformer_full.json.
+Writes benchmarks/table2_run.json.
 """
 
 from __future__ import annotations
@@ -31,12 +28,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _before import tree  # noqa: E402
 from _records import ROOT, row, write_record  # noqa: E402
 
-# encoder -> (the run's overrides, those only the current tree needs, the default --before, the target)
-RUNS = {"mamba": (["+model=mamba", "task=case_loading", "model.d_model=32", "model.dropout=0.0"],
-                  ["objective=absolute"], "0edf791", "<= 0.5"),
-        "transformer_full": (["+model=transformer", "window=full", "evaluate.lpf_tau=0.3", "task=case_loading"],
-                             [], "0748556", None)}
+RUN = ["+model=mamba", "task=case_loading", "model.d_model=32", "model.dropout=0.0"]
 STAGES = "stages=[train,evaluate_offline,evaluate_online]"
+TARGET = "<= 0.5"
 
 
 def _job(root: Path, work: Path, tag: str, overrides: list[str], stages: str) -> tuple[float, float]:
@@ -57,16 +51,12 @@ def _job(root: Path, work: Path, tag: str, overrides: list[str], stages: str) ->
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--encoder", choices=list(RUNS), default="mamba")
-    p.add_argument("--before", default=None, help="the commit to compare with (default: main before issue 31; "
-                                                  "for transformer_full, before its key/value cache)")
+    p.add_argument("--before", default="0edf791", help="the commit to compare with (default: main before issue 31)")
     p.add_argument("--repeats", type=int, default=1)
     p.add_argument("overrides", nargs="*", help="more overrides for both runs")
     args = p.parse_args()
-    run, now_only, default_before, target = RUNS[args.encoder]
-    args.before = args.before or default_before
     old = tree(args.before)
-    now = {"after": (ROOT, [*run, *now_only, *args.overrides]), "before": (old, [*run, *args.overrides])}
+    now = {"after": (ROOT, [*RUN, "objective=absolute", *args.overrides]), "before": (old, [*RUN, *args.overrides])}
     with tempfile.TemporaryDirectory(prefix="table2_run_") as tmp:
         work = Path(tmp)
         for tag, (root, overrides) in now.items():  # the demonstration sets, untimed
@@ -80,12 +70,11 @@ def main() -> None:
                 print(f"{tag:6s} core {core:6.1f} s  wall {wall:6.1f} s", flush=True)
     med = {tag: sorted(v)[len(v) // 2] for tag, v in times.items()}
     ratio = med["after"][0] / med["before"][0]
-    label = {"mamba": "Mamba", "transformer_full": "Transformer w=T"}[args.encoder]
-    print(f"one Table II run ({' '.join(run)}, {STAGES}): core {med['before'][0]:.1f} s at {args.before} -> "
-          f"{med['after'][0]:.1f} s now: {ratio:.2f}x (target {target or 'none'})")
-    write_record("table2_run" + ("" if args.encoder == "mamba" else f"_{args.encoder}"), [
-        row(f"one Table II run ({label}, case loading), core time now / before", ratio, "x",
-            f"the same run on the code at {args.before}, same machine, alternating", target,
+    print(f"one Table II run ({' '.join(RUN)}, {STAGES}): core {med['before'][0]:.1f} s at {args.before} -> "
+          f"{med['after'][0]:.1f} s now: {ratio:.2f}x (target {TARGET})")
+    write_record("table2_run", [
+        row("one Table II run (Mamba, case loading), core time now / before", ratio, "x",
+            f"the same run on the code at {args.before}, same machine, alternating", TARGET,
             f"median of {args.repeats}; train + offline + 20 trials, demos cached"),
         row("one Table II run, core time now", med["after"][0], "s", "-"),
         row(f"one Table II run, core time at {args.before}", med["before"][0], "s", "-"),

@@ -126,7 +126,7 @@ def _set_x(td, x: np.ndarray, layout, n_s: int, dtype) -> None:
 def _radius_at(policy, encoder, base, keys, h_obs, state_eps, dense_max: int = DENSE_MAX) -> float:
     """Spectral radius of d F / d x at the point `base`, by central differences of step size `steps`
     per coordinate. Up to `dense_max` coordinates the whole Jacobian and its eigenvalues; above
-    (a Transformer's context or cached rows: thousands), the largest-magnitude eigenvalue by ARPACK's
+    (a Transformer's context buffer: thousands), the largest-magnitude eigenvalue by ARPACK's
     Arnoldi iteration on Jacobian-vector products in coordinates scaled by the steps (the same
     eigenvalues), one difference pair per product; where it does not converge, the growth rate
     of power iteration."""
