@@ -222,7 +222,8 @@ def _stages(cfg: DictConfig, run_dir: Path, choices: dict, key: str, folder: Pat
 
             speed = float(cfg.task.control_period) / execution_period(cfg.task.control_period,
                                                                       cfg.evaluate.control_period)
-            label = model_label(type(policy).__name__, cfg.window.name, speed, cfg.evaluate.lpf_tau)
+            label = model_label(getattr(policy, "label", type(policy).__name__), cfg.window.name, speed,
+                                cfg.evaluate.lpf_tau)
             demos = demos or _load_demos(cfg, folder, required=False)
             online = evaluate_online(cfg.evaluate, cfg.task, cfg.bilateral, policy, demos, run_dir, seed=seed,
                                      obs_signals=list(cfg.collect.obs_signals), label=label, logger=logger,

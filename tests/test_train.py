@@ -340,3 +340,43 @@ def test_a_kill_between_the_checkpoint_and_the_train_state_still_resumes(trained
     assert resumed.resumed_from_epoch == 2 and resumed.best_epoch == straight.best_epoch
     for k, v in straight.model.state_dict().items():
         assert torch.equal(resumed.model.state_dict()[k], v), k
+
+
+def test_a_seed_ensemble_trains_runs_of_its_members_seeds_and_executes_their_mean(demos, tmp_path):
+    """train.members=2 at train.seed=1: members from training seeds 2 and 3, each bit for bit what a
+    run of one encoder at that seed trains; the run's policy is their mean (sequence and step mode),
+    reloaded from its checkpoint; the train key of one member is that of the runs before members."""
+    from ssm_imitation.models import SeedEnsemble
+    from ssm_imitation.policy.export import export_step
+
+    run = tmp_path / "ensemble"
+    cfg = tiny_cfg(run, "train.members=2", "train.seed=1")
+    result = fit(cfg, demos, run)
+    test = demos.episodes("test")
+    alone = []
+    for i, seed in enumerate((2, 3)):
+        solo = tmp_path / f"seed{seed}"
+        solo_model = fit(tiny_cfg(solo, f"train.seed={seed}"), demos, solo).model
+        member = load_policy(run / f"member{i}")
+        assert all(torch.equal(member.state_dict()[k], v) for k, v in solo_model.state_dict().items())
+        alone.append(predict(solo_model, test, 1)[1])
+    assert (alone[0] - alone[1]).abs().max() > 1e-4  # the members differ
+    policy = load_policy(run)
+    assert isinstance(policy, SeedEnsemble) and len(policy.members) == 2 and policy.label == "Mamba x2"
+    _, got = predict(policy, test, 1)
+    assert torch.allclose(got, (alone[0] + alone[1]) / 2, atol=1e-6)
+    batch = make_batch(test, 1)
+    state, keys = {}, [k for k in policy.in_keys if k not in (OBSERVATION, IS_INIT)]
+    with torch.no_grad():
+        for t in range(4):  # step mode, each member carrying its own state: the sequence's numbers
+            td = policy(TensorDict({OBSERVATION: batch.obs[:, t], IS_INIT: batch.is_init[:, t], **state}, [len(test)]))
+            assert (td[ACTION] - got[:, t]).abs().max() < 1e-5
+            state = {k: td[("next", *k)] for k in keys}
+    assert [m["seed"] for m in result.summary()["members"]] == [2, 3]
+    assert evaluate_offline(policy, demos, horizon=1)["rmse"]["mean"] > 0
+    with pytest.raises(ValueError, match="seed ensemble"):
+        export_step(policy)
+    one = tiny_cfg(run)
+    without = OmegaConf.create(OmegaConf.to_container(one))
+    del without.train["members"]
+    assert train_key(one) == train_key(without) != train_key(cfg)

@@ -10,4 +10,5 @@ checkpoint_every: 10   # epochs between resumable checkpoints (train_state.pt, m
 num_threads: 1         # torch CPU threads per run (these small models run fastest on 1; parallel runs do not fight); null = torch's default
 device: cpu            # where training runs: cpu, cuda, or auto (cuda when torch sees one); the trained model executes on the CPU
 seed: null             # seed of the weights' initialisation and the batch order (a training replicate); null = the root seed
+members: 1             # a seed ensemble of this many encoders, executed as their mean (member i from training seed seed * members + i); 1 = one encoder
 # robust: the robustness measures, from the config group robust/ (conf/robust/*.yaml)

@@ -71,6 +71,7 @@ MAX_JOBS = 10_000  # runs of a study
 MAX_FPS = 1_000
 MAX_CHUNK = 1_000  # periods of a chunked prediction (objective.chunk)
 MAX_ROLLOUT = 100  # sequence passes of the closed-loop loss (objective.rollout)
+MAX_MEMBERS = 64  # encoders of a seed ensemble (train.members)
 MAX_ENSEMBLE_EXPONENT = 50.0  # |objective.ensemble_decay| * (chunk - 1): the weights' range within exp(50)
 
 
@@ -259,6 +260,7 @@ class Train(Group):
     checkpoint_every: Size(MAX_EPOCHS)  # epochs
     num_threads: Size(MAX_PROCESSES) | None  # null = torch's default
     seed: Index | None  # a training replicate's seed; null = the root seed
+    members: Size(MAX_MEMBERS) = 1  # encoders of a seed ensemble (models/ensemble.py); 1 = one encoder
     device: Literal["cpu", "cuda", "auto"] = "cpu"  # where training runs; auto = cuda when there is one
     robust: Robust
 

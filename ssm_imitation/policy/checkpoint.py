@@ -28,6 +28,7 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file, safe_open, save_file
 
 from ssm_imitation.config_schema import ENCODERS, InvalidConfig, check_encoder
+from ssm_imitation.config_schema.groups import MAX_MEMBERS
 from ssm_imitation.files import atomic_path
 
 FORMAT = "ssm_imitation.checkpoint/2"
@@ -119,19 +120,27 @@ def build_model(model_cfg):
 
 
 def load_policy(path: str | Path):
-    """The trained encoder of a run folder or checkpoint file, in eval and step mode.
+    """The trained encoder of a run folder or checkpoint file, in eval and step mode (a
+    `SeedEnsemble` of `train.members` encoders where the run trained several).
 
     Builds only the project's own encoders (see the module docstring): a checkpoint naming any other
     class or function, or arguments outside its schema, is refused before anything of it runs.
     """
+    from ssm_imitation.models import SeedEnsemble
+
     state_dict, config, _ = read_checkpoint(path)
     file = checkpoint_file(path)
+    members = (config.get("train") or {}).get("members", 1) if isinstance(config, dict) else 1
+    if type(members) is not int or not 1 <= members <= MAX_MEMBERS:
+        raise CheckpointError(f"{file} is refused: train.members={members!r} is not an integer in 1..{MAX_MEMBERS}")
     try:
-        model = build_model(config.get("model") if isinstance(config, dict) else None)
+        models = [build_model(config.get("model") if isinstance(config, dict) else None) for _ in range(members)]
     except InvalidConfig as e:
         raise CheckpointError(f"{file} is refused, its model is not one the project builds: {'; '.join(e.problems)}") from None
+    model = models[0] if members == 1 else SeedEnsemble(models)
     try:
         model.load_state_dict(state_dict)
     except RuntimeError as e:
-        raise CheckpointError(f"{file} does not fit {config['model']['_target_']}: {e}") from e
+        raise CheckpointError(f"{file} does not fit {config['model']['_target_']}"
+                              f"{f' x {members}' if members > 1 else ''}: {e}") from e
     return model.eval()

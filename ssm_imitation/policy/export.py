@@ -28,6 +28,7 @@ import torch
 from torch import nn
 
 from ssm_imitation.keys import ENSEMBLE_COUNT, ENSEMBLE_STATE
+from ssm_imitation.models.base import Encoder
 from ssm_imitation.policy.ensemble import ensemble_step, ensemble_weights
 
 
@@ -79,6 +80,9 @@ def export_step(encoder, batch: int = 1) -> torch.export.ExportedProgram:
     """The encoder's step mode as a `torch.export` program for batch `batch` (eval semantics: no dropout)."""
     if int(batch) < 1:
         raise ValueError(f"batch must be >= 1, got {batch}")
+    if not isinstance(encoder, Encoder):
+        raise ValueError(f"only an encoder's step exports, not a {type(encoder).__name__} (a seed ensemble, "
+                         "train.members > 1, does not yet)")
     with torch.no_grad():
         return torch.export.export(StepModule(encoder), example_inputs(encoder, int(batch)))
 

@@ -36,6 +36,7 @@ from ssm_imitation.files import atomic_write_text
 from ssm_imitation.data.batching import EpisodeBatch, PaddedEpisodes, make_batch
 from ssm_imitation.data.store import collection_identity
 from ssm_imitation.keys import ACTION, EPISODE, OBSERVATION
+from ssm_imitation.models.ensemble import SeedEnsemble, member_key
 from ssm_imitation.models.sequence import final_state, run_sequence
 from ssm_imitation.seeding import derive_seed, numpy_rng
 from ssm_imitation.policy.checkpoint import MODEL_FILE, build_model, save_checkpoint
@@ -74,10 +75,12 @@ class TrainResult:
     fit_episodes: list[int]
     val_episodes: list[int]
     resumed_from_epoch: int | None = None  # epochs already done when this call started
+    members: list[dict] | None = None  # a seed ensemble's members: their training seeds and summaries
 
     def summary(self) -> dict:
-        """Plain-data summary for metrics.json."""
-        return {
+        """Plain-data summary for metrics.json (a seed ensemble's: member 0's, its own validation
+        loss, and every member's under "members")."""
+        return {**({"members": self.members} if self.members else {}),
             "epochs": len(self.history),
             "best_epoch": self.best_epoch,
             "best_val_loss": self.best_val_loss,
@@ -103,7 +106,8 @@ def train_key(cfg: DictConfig) -> str:
              for k in TRAIN_KEY_GROUPS if k in cfg}
     if isinstance(parts.get("data"), dict):
         parts["data"] = {k: v for k, v in parts["data"].items() if k != "root"}
-    parts["train"] = {k: v for k, v in parts["train"].items() if k not in ("checkpoint_every", "device")}
+    parts["train"] = {k: v for k, v in parts["train"].items() if k not in ("checkpoint_every", "device")
+                      and not (k == "members" and v == 1)}  # one encoder: the key of the runs before members
     if "collect" in parts:  # how the demos are collected (workers) is not what they are
         parts["collect"] = collection_identity(parts["collect"])
     if isinstance(parts.get("model"), dict):  # how the scan is computed: the same numbers to rounding
@@ -286,9 +290,13 @@ def train(train_cfg: DictConfig, model_cfg: DictConfig, window_cfg: DictConfig, 
         torch.set_num_threads(int(tc.num_threads))
     try:
         train_seed = int(seed) if tc.seed is None else int(tc.seed)  # a replicate's weights and batch order
-        return _fit(tc, model_cfg, window_cfg.length, run_dir, seed=train_seed, key=key, record=record,
-                    ids=(fit_ids, val_ids), episodes=(fit, val), label=demos.meta["task"]["name"], logger=logger,
-                    objective=objective, obs_signals=list(demos.meta["collect"]["obs_signals"]), figures=figures)
+        fit_args = dict(ids=(fit_ids, val_ids), episodes=(fit, val), label=demos.meta["task"]["name"], logger=logger,
+                        objective=objective, obs_signals=list(demos.meta["collect"]["obs_signals"]), figures=figures)
+        members = int(tc.get("members", 1))
+        if members > 1:
+            return _fit_members(tc, model_cfg, window_cfg.length, run_dir, seed=train_seed, members=members, key=key,
+                                record=record, **fit_args)
+        return _fit(tc, model_cfg, window_cfg.length, run_dir, seed=train_seed, key=key, record=record, **fit_args)
     finally:
         torch.set_num_threads(threads)
 
@@ -391,6 +399,35 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
     return TrainResult(model=model, checkpoint=run_dir / MODEL_FILE, history=history, best_epoch=best["epoch"],
                        best_val_loss=best["val_loss"], fit_episodes=fit_ids, val_episodes=val_ids,
                        resumed_from_epoch=resumed_from)
+
+
+def _fit_members(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_dir: Path, *, seed: int,
+                 members: int, key: str, record: dict, **fit_args) -> TrainResult:
+    """A seed ensemble (`train.members`): member i trained by `_fit` from training seed
+    seed * members + i in run_dir/member<i> (its own checkpoint, loss curve and resumable state, a
+    run of one encoder), then their `SeedEnsemble` as the run's checkpoint, with its own validation
+    loss. The history is member 0's; the summary lists every member's."""
+    results = []
+    for i in range(members):
+        (run_dir / member_key(i)).mkdir(parents=True, exist_ok=True)
+        member_seed = seed * members + i
+        member_record = {**record, "train": {**record.get("train", {}), "members": 1, "seed": member_seed}}
+        args = {**fit_args, "logger": fit_args.get("logger") if i == 0 else None}  # member 0's curves logged
+        results.append(_fit(tc, model_cfg, window_length, run_dir / member_key(i), seed=member_seed,
+                            key=f"{key}/{member_key(i)}", record=member_record, **args))
+    ensemble = SeedEnsemble([r.model for r in results]).eval()
+    horizon, (_, val) = int(tc.horizon), fit_args["episodes"]
+    plan = LossPlan.of(fit_args.get("objective"), horizon, fit_args["episodes"][0])
+    val_loss = validation_loss(ensemble, make_batch(val, horizon, ensemble.chunk), plan)
+    info = {"train_key": key, "members": members, "best_val_loss": val_loss, "epochs": int(tc.epochs), "complete": True}
+    save_checkpoint(run_dir / MODEL_FILE, ensemble.state_dict(), record, info)
+    log.info("seed ensemble of %d members (training seeds %d-%d): val %.5f", members, seed * members,
+             seed * members + members - 1, val_loss)
+    first = results[0]
+    return TrainResult(model=ensemble, checkpoint=run_dir / MODEL_FILE, history=first.history,
+                       best_epoch=first.best_epoch, best_val_loss=val_loss, fit_episodes=first.fit_episodes,
+                       val_episodes=first.val_episodes, resumed_from_epoch=first.resumed_from_epoch,
+                       members=[{"seed": seed * members + i, **r.summary()} for i, r in enumerate(results)])
 
 
 def _on_cpu(state: dict) -> dict:
