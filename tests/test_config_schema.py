@@ -83,7 +83,7 @@ def test_the_messages_say_what_is_allowed():
     assert one("collect.n_train=30") == ["collect.n_train=30: must be at most collect.n_demos (24)"]
     assert one("+train.epoch=5") == [
         "train.epoch=5: unknown key; train has epochs, batch_size, lr, weight_decay, grad_clip, horizon, "
-        "val_fraction, checkpoint_every, num_threads, seed, device, robust"]
+        "val_fraction, checkpoint_every, num_threads, seed, members, device, robust"]
     assert describe(Train.model_fields["grad_clip"]) == "null or a number > 0"
 
 
@@ -96,6 +96,7 @@ TOO_LARGE = [
     ("task.max_duration=100000", "task.max_duration=100000: must be a number > 0 and <= 600"),
     ("collect.settle_s=1e9", "collect.settle_s=1000000000.0: must be a number >= 0 and <= 60"),
     ("evaluate.trials=1000000", "evaluate.trials=1000000: must be an integer >= 1 and <= 10000"),
+    ("train.members=1000", "train.members=1000: must be an integer >= 1 and <= 64"),
 ]
 
 
