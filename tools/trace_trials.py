@@ -28,8 +28,7 @@ from ssm_imitation.evaluate.online import run_trials, trial_seeds  # noqa: E402
 from ssm_imitation.keys import ACTION, N_AXES, OBSERVATION  # noqa: E402
 from ssm_imitation.policy import execution_period, make_policy, policy_primers  # noqa: E402
 from ssm_imitation.policy.checkpoint import load_policy  # noqa: E402
-
-GRIP = N_AXES - 1  # the gripper's angle channel; its torque is GRIP + N_AXES
+from ssm_imitation.teleop.operator import GRIPPER as GRIP  # noqa: E402  the gripper's angle channel; its torque GRIP + N_AXES
 
 
 def main() -> None:

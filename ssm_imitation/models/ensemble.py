@@ -15,7 +15,7 @@ from collections.abc import Sequence
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
-from torchrl.data import Composite, Unbounded
+from torchrl.data import Composite
 from torchrl.envs import TensorDictPrimer
 
 from ssm_imitation.keys import ACTION, ACTION_CHUNK, IS_INIT, NEXT, OBSERVATION
@@ -66,15 +66,10 @@ class SeedEnsemble(TensorDictModuleBase):
     def normalize_action(self, action: torch.Tensor) -> torch.Tensor:
         return self.members[0].normalize_action(action)
 
-    def state_spec(self) -> dict:
-        """("member<i>", key) -> (shape, dtype) of every member's state."""
-        return {(member_key(i), k): v for i, m in enumerate(self.members) for k, v in m.state_spec().items()}
-
     def make_tensordict_primer(self) -> TensorDictPrimer:
-        """Every member's zero state, for a TorchRL env (`policy.policy_primers`)."""
-        specs = {member_key(i): Composite({k: Unbounded(shape=shape, dtype=dtype or m.float_dtype)
-                                           for k, (shape, dtype) in m.state_spec().items()})
-                 for i, m in enumerate(self.members)}
+        """Every member's zero state (its own primer's specs) under its key, for a TorchRL env
+        (`policy.policy_primers`)."""
+        specs = {member_key(i): m.make_tensordict_primer().primers for i, m in enumerate(self.members)}
         return TensorDictPrimer(Composite(specs), expand_specs=True)
 
     def forward(self, td: TensorDictBase) -> TensorDictBase:

@@ -407,27 +407,26 @@ def _fit_members(tc: DictConfig, model_cfg: DictConfig, window_length: int | Non
     seed * members + i in run_dir/member<i> (its own checkpoint, loss curve and resumable state, a
     run of one encoder), then their `SeedEnsemble` as the run's checkpoint, with its own validation
     loss. The history is member 0's; the summary lists every member's."""
+    seeds = [seed * members + i for i in range(members)]
     results = []
-    for i in range(members):
+    for i, member_seed in enumerate(seeds):
         (run_dir / member_key(i)).mkdir(parents=True, exist_ok=True)
-        member_seed = seed * members + i
         member_record = {**record, "train": {**record.get("train", {}), "members": 1, "seed": member_seed}}
         args = {**fit_args, "logger": fit_args.get("logger") if i == 0 else None}  # member 0's curves logged
         results.append(_fit(tc, model_cfg, window_length, run_dir / member_key(i), seed=member_seed,
                             key=f"{key}/{member_key(i)}", record=member_record, **args))
     ensemble = SeedEnsemble([r.model for r in results]).eval()
-    horizon, (_, val) = int(tc.horizon), fit_args["episodes"]
-    plan = LossPlan.of(fit_args.get("objective"), horizon, fit_args["episodes"][0])
+    horizon, (fit, val) = int(tc.horizon), fit_args["episodes"]
+    plan = LossPlan.of(fit_args.get("objective"), horizon, fit)
     val_loss = validation_loss(ensemble, make_batch(val, horizon, ensemble.chunk), plan)
     info = {"train_key": key, "members": members, "best_val_loss": val_loss, "epochs": int(tc.epochs), "complete": True}
     save_checkpoint(run_dir / MODEL_FILE, ensemble.state_dict(), record, info)
-    log.info("seed ensemble of %d members (training seeds %d-%d): val %.5f", members, seed * members,
-             seed * members + members - 1, val_loss)
+    log.info("seed ensemble of %d members (training seeds %d-%d): val %.5f", members, seeds[0], seeds[-1], val_loss)
     first = results[0]
     return TrainResult(model=ensemble, checkpoint=run_dir / MODEL_FILE, history=first.history,
                        best_epoch=first.best_epoch, best_val_loss=val_loss, fit_episodes=first.fit_episodes,
                        val_episodes=first.val_episodes, resumed_from_epoch=first.resumed_from_epoch,
-                       members=[{"seed": seed * members + i, **r.summary()} for i, r in enumerate(results)])
+                       members=[{"seed": s, **r.summary()} for s, r in zip(seeds, results)])
 
 
 def _on_cpu(state: dict) -> dict:
