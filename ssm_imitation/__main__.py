@@ -199,6 +199,8 @@ def _stages(cfg: DictConfig, run_dir: Path, choices: dict, key: str, folder: Pat
         trained = metrics.get("train") or {}
         lender = lender or (trained.get("borrowed_from") if trained.get("key") == key else None)
         metrics = update_metrics(run_dir, "train", {"key": key, **result.summary(), "borrowed_from": lender})
+        if result.members and cfg.train.pick == "validation":
+            policy, metrics = _pick(cfg, run_dir, key, result, demos, metrics)
     if "evaluate_offline" in stages:
         if metrics.get("offline", {}).get("key") == key:
             log.info("evaluate_offline: cached in %s", run_dir)
@@ -222,7 +224,10 @@ def _stages(cfg: DictConfig, run_dir: Path, choices: dict, key: str, folder: Pat
 
             speed = float(cfg.task.control_period) / execution_period(cfg.task.control_period,
                                                                       cfg.evaluate.control_period)
-            label = model_label(getattr(policy, "label", type(policy).__name__), cfg.window.name, speed,
+            name = getattr(policy, "label", type(policy).__name__)
+            pick = (metrics.get("train") or {}).get("pick") if cfg.train.pick == "validation" else None
+            name = f"{name} best of {len(pick['successes'])}" if pick else name
+            label = model_label(name, cfg.window.name, speed,
                                 cfg.evaluate.lpf_tau)
             demos = demos or _load_demos(cfg, folder, required=False)
             online = evaluate_online(cfg.evaluate, cfg.task, cfg.bilateral, policy, demos, run_dir, seed=seed,
@@ -235,6 +240,27 @@ def _stages(cfg: DictConfig, run_dir: Path, choices: dict, key: str, folder: Pat
     if "report" in stages:
         log.info("report: %s", write_report(run_dir, metrics))
     return metrics
+
+
+def _pick(cfg: DictConfig, run_dir: Path, key: str, result, demos, metrics: dict) -> tuple:
+    """`train.pick=validation`: the seed ensemble's member with the most validation successes
+    (`evaluate.pick`) becomes the run's checkpoint and policy; metrics.json's train.pick says
+    which, and every member's count. Returns (policy, metrics)."""
+    from ssm_imitation.config import resolved
+    from ssm_imitation.evaluate.pick import pick_member
+    from ssm_imitation.policy.checkpoint import MODEL_FILE, save_checkpoint
+    from ssm_imitation.report import update_metrics
+
+    trials = int(cfg.train.pick_trials)
+    best, counts = pick_member(cfg.evaluate, cfg.task, cfg.bilateral, result.model,
+                               [m["best_val_loss"] for m in result.members], demos, run_dir, seed=int(cfg.seed),
+                               trials=trials, obs_signals=list(cfg.collect.obs_signals), key=key)
+    member = result.model.members[best]
+    pick = {"member": best, "seed": result.members[best]["seed"], "successes": counts, "trials": trials}
+    save_checkpoint(run_dir / MODEL_FILE, member.state_dict(), resolved(cfg),
+                    {"train_key": key, "picked_member": best, "pick": pick, "epochs": int(cfg.train.epochs),
+                     "best_val_loss": result.members[best]["best_val_loss"], "complete": True})
+    return member.eval(), update_metrics(run_dir, "train", {**metrics["train"], "pick": pick})
 
 
 def _logger(cfg: DictConfig, run_dir: Path, choices: dict):

@@ -87,6 +87,8 @@ BAD_PAIRS: list[tuple[tuple[str, ...], str]] = [
     (("train.epochs=10000000",), "train.epochs"),
     (("evaluate.trials=1000000",), "evaluate.trials"),
     (("task.max_duration=100000",), "task.max_duration"),
+    # a rule between keys of one group
+    (("train.pick=validation",), "train.pick"),
 ]
 
 

@@ -261,6 +261,8 @@ class Train(Group):
     num_threads: Size(MAX_PROCESSES) | None  # null = torch's default
     seed: Index | None  # a training replicate's seed; null = the root seed
     members: Size(MAX_MEMBERS) = 1  # encoders of a seed ensemble (models/ensemble.py); 1 = one encoder
+    pick: Literal["mean", "validation"] = "mean"  # how a seed ensemble executes: its mean, or its best member (evaluate/pick.py)
+    pick_trials: Size(MAX_TRIALS) = 10  # validation trials per member with pick=validation
     device: Literal["cpu", "cuda", "auto"] = "cpu"  # where training runs; auto = cuda when there is one
     robust: Robust
 
@@ -554,6 +556,12 @@ def _demos_for_the_stages(c: dict, choices: dict):
     if "evaluate_offline" in c["stages"] and n - n_train < 1:
         yield Problem("collect.n_train", n_train, f"must be less than collect.n_demos ({n}) to leave a test demo "
                                                    "for evaluate_offline")
+
+
+@rule("train")
+def _pick_needs_members(c: dict, choices: dict):
+    if c["train"]["pick"] == "validation" and c["train"]["members"] < 2:
+        yield Problem("train.pick", "validation", "needs train.members >= 2 (the members to pick from)")
 
 
 @rule("evaluate")

@@ -121,16 +121,19 @@ def build_model(model_cfg):
 
 def load_policy(path: str | Path):
     """The trained encoder of a run folder or checkpoint file, in eval and step mode (a
-    `SeedEnsemble` of `train.members` encoders where the run trained several).
+    `SeedEnsemble` of `train.members` encoders where the run trained several; the one encoder its
+    info names, `picked_member`, where `train.pick` chose one of them).
 
     Builds only the project's own encoders (see the module docstring): a checkpoint naming any other
     class or function, or arguments outside its schema, is refused before anything of it runs.
     """
     from ssm_imitation.models import SeedEnsemble
 
-    state_dict, config, _ = read_checkpoint(path)
+    state_dict, config, info = read_checkpoint(path)
     file = checkpoint_file(path)
     members = (config.get("train") or {}).get("members", 1) if isinstance(config, dict) else 1
+    if isinstance(info, dict) and info.get("picked_member") is not None:  # train.pick: one member's weights
+        members = 1
     if type(members) is not int or not 1 <= members <= MAX_MEMBERS:
         raise CheckpointError(f"{file} is refused: train.members={members!r} is not an integer in 1..{MAX_MEMBERS}")
     try:

@@ -106,8 +106,10 @@ def train_key(cfg: DictConfig) -> str:
              for k in TRAIN_KEY_GROUPS if k in cfg}
     if isinstance(parts.get("data"), dict):
         parts["data"] = {k: v for k, v in parts["data"].items() if k != "root"}
+    mean = parts["train"].get("pick", "mean") == "mean"  # the key of the runs before the pick
     parts["train"] = {k: v for k, v in parts["train"].items() if k not in ("checkpoint_every", "device")
-                      and not (k == "members" and v == 1)}  # one encoder: the key of the runs before members
+                      and not (k == "members" and v == 1)  # one encoder: the key of the runs before members
+                      and not (mean and k in ("pick", "pick_trials"))}
     if "collect" in parts:  # how the demos are collected (workers) is not what they are
         parts["collect"] = collection_identity(parts["collect"])
     if isinstance(parts.get("model"), dict):  # how the scan is computed: the same numbers to rounding
