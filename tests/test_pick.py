@@ -30,7 +30,7 @@ def test_choose_takes_the_most_successes_then_the_lower_validation_loss_then_the
 
 
 def test_pick_needs_members_and_keeps_the_train_key_of_the_mean():
-    with pytest.raises(InvalidConfig, match="train.pick=.validation.: needs train.members >= 2"):
+    with pytest.raises(InvalidConfig, match="train.pick=.validation.: must be mean unless train.members >= 2"):
         validate_config(compose(["+model=mamba", "train.pick=validation"]), {"model": "mamba"})
     mean = compose(["+model=mamba", "train.members=2"])
     assert train_key(mean) == train_key(compose(["+model=mamba", "train.members=2", "train.pick_trials=3"]))

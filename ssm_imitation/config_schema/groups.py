@@ -561,7 +561,7 @@ def _demos_for_the_stages(c: dict, choices: dict):
 @rule("train")
 def _pick_needs_members(c: dict, choices: dict):
     if c["train"]["pick"] == "validation" and c["train"]["members"] < 2:
-        yield Problem("train.pick", "validation", "needs train.members >= 2 (the members to pick from)")
+        yield Problem("train.pick", "validation", "must be mean unless train.members >= 2 (validation picks one of the members)")
 
 
 @rule("evaluate")
