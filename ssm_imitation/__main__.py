@@ -225,10 +225,9 @@ def _stages(cfg: DictConfig, run_dir: Path, choices: dict, key: str, folder: Pat
             speed = float(cfg.task.control_period) / execution_period(cfg.task.control_period,
                                                                       cfg.evaluate.control_period)
             name = getattr(policy, "label", type(policy).__name__)
-            pick = (metrics.get("train") or {}).get("pick") if cfg.train.pick == "validation" else None
+            pick = (metrics.get("train") or {}).get("pick")  # train.pick=validation's record
             name = f"{name} best of {len(pick['successes'])}" if pick else name
-            label = model_label(name, cfg.window.name, speed,
-                                cfg.evaluate.lpf_tau)
+            label = model_label(name, cfg.window.name, speed, cfg.evaluate.lpf_tau)
             demos = demos or _load_demos(cfg, folder, required=False)
             online = evaluate_online(cfg.evaluate, cfg.task, cfg.bilateral, policy, demos, run_dir, seed=seed,
                                      obs_signals=list(cfg.collect.obs_signals), label=label, logger=logger,
@@ -258,7 +257,7 @@ def _pick(cfg: DictConfig, run_dir: Path, key: str, result, demos, metrics: dict
     member = result.model.members[best]
     pick = {"member": best, "seed": result.members[best]["seed"], "successes": counts, "trials": trials}
     save_checkpoint(run_dir / MODEL_FILE, member.state_dict(), resolved(cfg),
-                    {"train_key": key, "picked_member": best, "pick": pick, "epochs": int(cfg.train.epochs),
+                    {"train_key": key, "picked_member": best, "epochs": int(cfg.train.epochs),
                      "best_val_loss": result.members[best]["best_val_loss"], "complete": True})
     return member.eval(), update_metrics(run_dir, "train", {**metrics["train"], "pick": pick})
 

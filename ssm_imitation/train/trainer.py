@@ -407,8 +407,8 @@ def _fit_members(tc: DictConfig, model_cfg: DictConfig, window_length: int | Non
                  members: int, key: str, record: dict, **fit_args) -> TrainResult:
     """A seed ensemble (`train.members`): member i trained by `_fit` from training seed
     seed * members + i in run_dir/member<i> (its own checkpoint, loss curve and resumable state, a
-    run of one encoder), then their `SeedEnsemble` as the run's checkpoint, with its own validation
-    loss. The history is member 0's; the summary lists every member's."""
+    run of one encoder), then their `SeedEnsemble` as the run's checkpoint (unless `train.pick`
+    chooses one of them), with its own validation loss. The history is member 0's; the summary lists every member's."""
     seeds = [seed * members + i for i in range(members)]
     results = []
     for i, member_seed in enumerate(seeds):
@@ -421,8 +421,10 @@ def _fit_members(tc: DictConfig, model_cfg: DictConfig, window_length: int | Non
     horizon, (fit, val) = int(tc.horizon), fit_args["episodes"]
     plan = LossPlan.of(fit_args.get("objective"), horizon, fit)
     val_loss = validation_loss(ensemble, make_batch(val, horizon, ensemble.chunk), plan)
-    info = {"train_key": key, "members": members, "best_val_loss": val_loss, "epochs": int(tc.epochs), "complete": True}
-    save_checkpoint(run_dir / MODEL_FILE, ensemble.state_dict(), record, info)
+    if tc.get("pick", "mean") == "mean":  # with pick=validation the run's checkpoint is the picked member's (the app's)
+        info = {"train_key": key, "members": members, "best_val_loss": val_loss, "epochs": int(tc.epochs),
+                "complete": True}
+        save_checkpoint(run_dir / MODEL_FILE, ensemble.state_dict(), record, info)
     log.info("seed ensemble of %d members (training seeds %d-%d): val %.5f", members, seeds[0], seeds[-1], val_loss)
     first = results[0]
     return TrainResult(model=ensemble, checkpoint=run_dir / MODEL_FILE, history=first.history,
