@@ -242,24 +242,28 @@ def _stages(cfg: DictConfig, run_dir: Path, choices: dict, key: str, folder: Pat
 
 
 def _pick(cfg: DictConfig, run_dir: Path, key: str, result, demos, metrics: dict) -> tuple:
-    """`train.pick=validation`: the seed ensemble's member with the most validation successes
-    (`evaluate.pick`) becomes the run's checkpoint and policy; metrics.json's train.pick says
-    which, and every member's count. Returns (policy, metrics)."""
+    """`train.pick=validation`: the candidate (a member's best-validation weights, or its weights
+    at an epoch of `train.pick_every`) with the most validation successes (`evaluate.pick`)
+    becomes the run's checkpoint and policy; metrics.json's train.pick says which, and every
+    candidate's count. Returns (policy, metrics)."""
     from ssm_imitation.config import resolved
-    from ssm_imitation.evaluate.pick import pick_member
+    from ssm_imitation.evaluate.pick import candidates, pick
+    from ssm_imitation.models import SeedEnsemble
     from ssm_imitation.policy.checkpoint import MODEL_FILE, save_checkpoint
     from ssm_imitation.report import update_metrics
 
     trials = int(cfg.train.pick_trials)
-    best, counts = pick_member(cfg.evaluate, cfg.task, cfg.bilateral, result.model,
-                               [m["best_val_loss"] for m in result.members], demos, run_dir, seed=int(cfg.seed),
-                               trials=trials, obs_signals=list(cfg.collect.obs_signals), key=key)
-    member = result.model.members[best]
-    pick = {"member": best, "seed": result.members[best]["seed"], "successes": counts, "trials": trials}
-    save_checkpoint(run_dir / MODEL_FILE, member.state_dict(), resolved(cfg),
-                    {"train_key": key, "picked_member": best, "epochs": int(cfg.train.epochs),
-                     "best_val_loss": result.members[best]["best_val_loss"], "complete": True})
-    return member.eval(), update_metrics(run_dir, "train", {**metrics["train"], "pick": pick})
+    members = list(result.model.members) if isinstance(result.model, SeedEnsemble) else [result.model]
+    cands = candidates(run_dir, members, result.members, cfg.train.pick_every, int(cfg.train.epochs))
+    best, counts = pick(cfg.evaluate, cfg.task, cfg.bilateral, cands, demos, seed=int(cfg.seed), trials=trials,
+                        obs_signals=list(cfg.collect.obs_signals), key=key)
+    chosen = cands[best]
+    record = {"member": chosen.member, "epoch": chosen.epoch, "seed": result.members[chosen.member]["seed"],
+              "candidates": [[c.member, c.epoch] for c in cands], "successes": counts, "trials": trials}
+    save_checkpoint(run_dir / MODEL_FILE, chosen.model.state_dict(), resolved(cfg),
+                    {"train_key": key, "picked_member": chosen.member, "picked_epoch": chosen.epoch,
+                     "epochs": int(cfg.train.epochs), "best_val_loss": chosen.val_loss, "complete": True})
+    return chosen.model.eval(), update_metrics(run_dir, "train", {**metrics["train"], "pick": record})
 
 
 def _logger(cfg: DictConfig, run_dir: Path, choices: dict):

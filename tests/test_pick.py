@@ -1,4 +1,4 @@
-"""train.pick=validation (evaluate/pick.py): a seed ensemble's member chosen by validation trials."""
+"""train.pick=validation (evaluate/pick.py): the candidate (a member, an epoch) chosen by validation trials."""
 
 from __future__ import annotations
 
@@ -14,7 +14,10 @@ from ssm_imitation.config import compose
 from ssm_imitation.config_schema import InvalidConfig, validate_config
 from ssm_imitation.evaluate.pick import PICK_FILE, choose
 from ssm_imitation.models import SeedEnsemble
-from ssm_imitation.train import train_key
+from ssm_imitation.policy.checkpoint import read_checkpoint, snapshot_dir
+from ssm_imitation.train import train, train_key
+from ssm_imitation.train import trainer as trainer_mod
+from ssm_imitation.config import resolved
 
 LENGTHS = [30, 34, 30, 32, 31, 33]  # model steps per synthetic demo (3 s at 100 ms)
 SHORT = ["+model=mamba", "task=cup_placing", "task.max_duration=3.0", "collect.n_demos=6", "collect.n_train=4",
@@ -25,16 +28,27 @@ def test_choose_takes_the_most_successes_then_the_lower_validation_loss_then_the
     assert choose([3, 9, 7], [0.1, 0.5, 0.2]) == 1
     assert choose([4, 4, 1], [0.3, 0.2, 0.1]) == 1
     assert choose([0, 0], [0.2, 0.2]) == 0
-    with pytest.raises(ValueError, match="one validation loss per member"):
+    with pytest.raises(ValueError, match="one validation loss per candidate"):
         choose([1, 2], [0.1])
 
 
-def test_pick_needs_members_and_keeps_the_train_key_of_the_mean():
-    with pytest.raises(InvalidConfig, match="train.pick=.validation.: must be mean unless train.members >= 2"):
+def test_pick_needs_candidates_and_keeps_the_train_key_of_the_runs_before():
+    with pytest.raises(InvalidConfig, match="train.pick=.validation.: must be mean unless train.members >= 2 or "
+                                            "train.pick_every is set"):
         validate_config(compose(["+model=mamba", "train.pick=validation"]), {"model": "mamba"})
+    with pytest.raises(InvalidConfig, match="train.pick_every=20: must be null unless train.pick=validation"):
+        validate_config(compose(["+model=mamba", "train.pick_every=20"]), {"model": "mamba"})
+    with pytest.raises(InvalidConfig, match=r"train.pick_every=500: must be at most train.epochs \(200\)"):
+        validate_config(compose(["+model=mamba", "train.pick=validation", "train.pick_every=500"]), {"model": "mamba"})
+    validate_config(compose(["+model=mamba", "train.pick=validation", "train.pick_every=20"]), {"model": "mamba"})
     mean = compose(["+model=mamba", "train.members=2"])
     assert train_key(mean) == train_key(compose(["+model=mamba", "train.members=2", "train.pick_trials=3"]))
-    assert train_key(mean) != train_key(compose(["+model=mamba", "train.members=2", "train.pick=validation"]))
+    picked = compose(["+model=mamba", "train.members=2", "train.pick=validation"])
+    assert train_key(mean) != train_key(picked)
+    assert train_key(picked) == train_key(compose(["+model=mamba", "train.members=2", "train.pick=validation",
+                                                   "train.pick_every=null"]))
+    assert train_key(picked) != train_key(compose(["+model=mamba", "train.members=2", "train.pick=validation",
+                                                   "train.pick_every=20"]))
 
 
 def test_the_run_executes_its_best_member_by_validation_trials(tmp_path):
@@ -51,6 +65,8 @@ def test_the_run_executes_its_best_member_by_validation_trials(tmp_path):
     assert len(pick["successes"]) == 2 and pick["trials"] == 1
     assert pick["member"] == choose(pick["successes"], [m["best_val_loss"] for m in members])
     assert pick["seed"] == members[pick["member"]]["seed"]
+    assert pick["candidates"] == [[i, m["best_epoch"]] for i, m in enumerate(members)]
+    assert pick["epoch"] == members[pick["member"]]["best_epoch"]
     for i in range(2):
         trials = json.loads((run_dir / f"member{i}" / "online" / "summary.json").read_text())
         assert trials["split"] == "validation" and trials["trials"] == 1
@@ -65,3 +81,66 @@ def test_the_run_executes_its_best_member_by_validation_trials(tmp_path):
     assert again["train"]["pick"] == pick
     assert [(run_dir / f"member{i}" / "online" / "summary.json").stat().st_mtime_ns for i in range(2)] == stamps
     assert all((run_dir / f"member{i}" / PICK_FILE).is_file() for i in range(2))
+
+
+def test_with_pick_every_the_epochs_of_one_member_are_candidates(tmp_path):
+    """train.pick_every=1 with one member: its best epoch and the other epoch are the candidates,
+    the other one's weights (refit as the best) a checkpoint of its own; the executed weights are
+    the chosen candidate's file."""
+    root = tmp_path / "demos"
+    base = [*SHORT, "train.members=1", f"data.root={root}"]
+    write_synthetic_demos(compose(base), LENGTHS)
+    cfg = compose([*base, "train.pick=validation", "train.pick_every=1", "objective=motion_chunk_refit_arm",
+                   "stages=[train,evaluate_online]"])
+    run_dir = tmp_path / "run"
+    metrics = run(cfg, run_dir, {"model": "mamba", "a_init": "learned"})
+    pick, (member,) = metrics["train"]["pick"], metrics["train"]["members"]
+    other = 3 - member["best_epoch"]  # epochs 1 and 2
+    assert pick["candidates"] == [[0, member["best_epoch"]], [0, other]] and len(pick["successes"]) == 2
+    snapshot = snapshot_dir(run_dir / "member0", other)
+    _, _, info = read_checkpoint(snapshot)
+    assert info["best_epoch"] == other and info["complete"]
+    assert json.loads((snapshot / "online" / "summary.json").read_text())["split"] == "validation"
+    assert (snapshot / PICK_FILE).is_file() and (run_dir / "member0" / PICK_FILE).is_file()
+    chosen = load_policy(run_dir / "member0" if pick["epoch"] == member["best_epoch"] else snapshot)
+    policy = load_policy(run_dir)
+    assert all(torch.equal(policy.state_dict()[k], v) for k, v in chosen.state_dict().items())
+    assert read_checkpoint(run_dir)[2]["picked_epoch"] == pick["epoch"]
+    summary = json.loads((run_dir / "online" / "summary.json").read_text())
+    assert summary["label"] == "Mamba best of 2 (w=20)"
+
+
+def test_the_snapshots_survive_an_interrupted_training(tmp_path, monkeypatch):
+    """A run stopped after its first epoch resumes and writes the same snapshot weights as one that ran
+    straight through (they are kept in train_state.pt)."""
+    root = tmp_path / "demos"
+    base = [*SHORT, "train.members=1", "train.epochs=3", "train.checkpoint_every=1", f"data.root={root}",
+            "train.pick=validation", "train.pick_every=1"]
+    demos = write_synthetic_demos(compose(base), LENGTHS)
+    cfg = compose(base)
+
+    def fit(run_dir):
+        return train(cfg.train, cfg.model, cfg.window, demos, run_dir, seed=int(cfg.seed), key=train_key(cfg),
+                     record=resolved(cfg))
+
+    straight = fit(tmp_path / "a")
+    real, calls = trainer_mod._train_epoch, []
+
+    def interrupted(*args):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(*args)
+
+    monkeypatch.setattr(trainer_mod, "_train_epoch", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        fit(tmp_path / "b")
+    monkeypatch.setattr(trainer_mod, "_train_epoch", real)
+    resumed = fit(tmp_path / "b")
+    assert resumed.resumed_from_epoch == 1
+    epochs = [e for e in (1, 2, 3) if e != straight.members[0]["best_epoch"]]
+    assert len(epochs) == 2
+    for e in epochs:
+        a, _, _ = read_checkpoint(snapshot_dir(tmp_path / "a" / "member0", e))
+        b, _, _ = read_checkpoint(snapshot_dir(tmp_path / "b" / "member0", e))
+        assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)

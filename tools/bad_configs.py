@@ -89,6 +89,8 @@ BAD_PAIRS: list[tuple[tuple[str, ...], str]] = [
     (("task.max_duration=100000",), "task.max_duration"),
     # a rule between keys of one group
     (("train.pick=validation",), "train.pick"),
+    (("train.pick_every=20",), "train.pick_every"),
+    (("train.pick=validation", "train.pick_every=500"), "train.pick_every"),
 ]
 
 

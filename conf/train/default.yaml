@@ -11,7 +11,9 @@ num_threads: 1         # torch CPU threads per run (these small models run faste
 device: cpu            # where training runs: cpu, cuda, or auto (cuda when torch sees one); the trained model executes on the CPU
 seed: null             # seed of the weights' initialisation and the batch order (a training replicate); null = the root seed
 members: 1             # a seed ensemble of this many encoders, executed as their mean (member i from training seed seed * members + i); 1 = one encoder
-pick: mean              # with members > 1: execute the members' mean (mean), or the member with the most successes in
+pick: mean              # with members > 1: execute the members' mean (mean), or the candidate with the most successes in
                         #   pick_trials closed-loop validation trials each (validation; ties: the lower validation loss)
-pick_trials: 10         # validation trials per member with pick=validation (evaluate.split=validation seeds, never the test trials)
+pick_trials: 10         # validation trials per candidate with pick=validation (evaluate.split=validation seeds, never the test trials)
+pick_every: null        # with pick=validation: each member's weights at every this many epochs are candidates too,
+                        #   beside its best-validation weights (robomimic's rollout rate); null = those alone
 # robust: the robustness measures, from the config group robust/ (conf/robust/*.yaml)

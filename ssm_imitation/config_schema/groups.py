@@ -262,7 +262,8 @@ class Train(Group):
     seed: Index | None  # a training replicate's seed; null = the root seed
     members: Size(MAX_MEMBERS) = 1  # encoders of a seed ensemble (models/ensemble.py); 1 = one encoder
     pick: Literal["mean", "validation"] = "mean"  # how a seed ensemble executes: its mean, or its best member (evaluate/pick.py)
-    pick_trials: Size(MAX_TRIALS) = 10  # validation trials per member with pick=validation
+    pick_trials: Size(MAX_TRIALS) = 10  # validation trials per candidate with pick=validation
+    pick_every: Size(MAX_EPOCHS) | None = None  # with pick=validation: each member's weights every this many epochs are candidates too
     device: Literal["cpu", "cuda", "auto"] = "cpu"  # where training runs; auto = cuda when there is one
     robust: Robust
 
@@ -559,9 +560,16 @@ def _demos_for_the_stages(c: dict, choices: dict):
 
 
 @rule("train")
-def _pick_needs_members(c: dict, choices: dict):
-    if c["train"]["pick"] == "validation" and c["train"]["members"] < 2:
-        yield Problem("train.pick", "validation", "must be mean unless train.members >= 2 (validation picks one of the members)")
+def _pick_needs_candidates(c: dict, choices: dict):
+    t = c["train"]
+    if t["pick"] == "validation" and t["members"] < 2 and t["pick_every"] is None:
+        yield Problem("train.pick", "validation", "must be mean unless train.members >= 2 or train.pick_every is set "
+                                                  "(validation picks one of several candidates)")
+    if t["pick_every"] is not None:
+        if t["pick"] != "validation":
+            yield Problem("train.pick_every", t["pick_every"], "must be null unless train.pick=validation")
+        elif t["pick_every"] > t["epochs"]:
+            yield Problem("train.pick_every", t["pick_every"], f"must be at most train.epochs ({t['epochs']})")
 
 
 @rule("evaluate")

@@ -1,11 +1,13 @@
-"""A seed ensemble's best member by closed-loop validation trials (`train.pick=validation`).
+"""The candidate to execute by closed-loop validation trials (`train.pick=validation`).
 
-The offline validation loss does not tell which training seeds succeed in closed loop
-(docs/findings.md); trials do, as robomimic keeps the checkpoint of the best rollout success.
-Each member runs `trials` trials of the validation split (seeds disjoint from the test trials and
-the demonstrations) in its own run folder (`<run>/member<i>/online/`, the records of any
-closed-loop evaluation; `pick.json` there caches its count by key), and the member with the most
-successes is executed (`choose`). The test trials never enter the choice.
+The offline validation loss does not tell which training seeds, or which epochs of one seed,
+succeed in closed loop (docs/findings.md); trials do, as robomimic keeps the checkpoint of the
+best rollout success. The candidates are each member's best-validation weights
+(`<run>/member<i>/`) and, with `train.pick_every`, its weights at every that many epochs
+(`<run>/member<i>/epoch<E>/`, written by the trainer). Each runs `trials` trials of the
+validation split (seeds disjoint from the test trials and the demonstrations) in its own folder
+(the records of any closed-loop evaluation; `pick.json` there caches its count by key), and the
+candidate with the most successes is executed (`choose`). The test trials never enter the choice.
 """
 
 from __future__ import annotations
@@ -14,51 +16,81 @@ import hashlib
 import json
 import logging
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
+import torch
 from omegaconf import DictConfig, OmegaConf
 
 from ssm_imitation.evaluate.online import evaluate_online
 from ssm_imitation.files import atomic_write_json
-from ssm_imitation.models.ensemble import SeedEnsemble, member_key
+from ssm_imitation.models.ensemble import member_key
+from ssm_imitation.policy.checkpoint import load_policy, read_checkpoint, snapshot_dir, snapshot_epochs
 
 log = logging.getLogger(__name__)
 
-PICK_FILE = "pick.json"  # in a member's folder: {"key", "successes", "trials"}
+PICK_FILE = "pick.json"  # in a candidate's folder: {"key", "successes", "trials"}
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """Weights the pick may execute: member `member`'s at the end of epoch `epoch`."""
+
+    member: int
+    epoch: int
+    model: torch.nn.Module
+    val_loss: float  # the training objective on the validation demos (the tie-break)
+    folder: Path  # its validation trials' records and PICK_FILE
+
+
+def candidates(run_dir: str | Path, members: Sequence[torch.nn.Module], summaries: Sequence[dict],
+               every: int | None, epochs: int) -> list[Candidate]:
+    """Member by member: its best-validation weights (`members[i]`, `summaries[i]` its training
+    summary), then its weights at the epochs of `snapshot_epochs(every, epochs)` but its best."""
+    out = []
+    for i, (model, summary) in enumerate(zip(members, summaries)):
+        folder = Path(run_dir) / member_key(i)
+        best = int(summary["best_epoch"])
+        out.append(Candidate(i, best, model, float(summary["best_val_loss"]), folder))
+        for epoch in snapshot_epochs(every, epochs):
+            if epoch != best:
+                where = snapshot_dir(folder, epoch)
+                out.append(Candidate(i, epoch, load_policy(where), float(read_checkpoint(where)[2]["best_val_loss"]),
+                                     where))
+    return out
 
 
 def choose(successes: Sequence[int], val_losses: Sequence[float]) -> int:
-    """The index of the member to execute: the most successes; ties: the lower validation loss,
+    """The index of the candidate to execute: the most successes; ties: the lower validation loss,
     then the lower index."""
     if not successes or len(successes) != len(val_losses):
-        raise ValueError(f"need one validation loss per member, got {len(successes)} counts and {len(val_losses)} losses")
+        raise ValueError(f"need one validation loss per candidate, got {len(successes)} counts and {len(val_losses)} losses")
     return min(range(len(successes)), key=lambda i: (-int(successes[i]), float(val_losses[i]), i))
 
 
-def pick_member(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cfg: DictConfig, ensemble: SeedEnsemble,
-                val_losses: Sequence[float], demos, run_dir: str | Path, *, seed: int, trials: int,
-                obs_signals: Sequence[str], key: str) -> tuple[int, list[int]]:
-    """(index of the member to execute, validation successes of every member): each member of
-    `ensemble` in `trials` validation trials of `evaluate_cfg`'s execution (its period and
-    low-pass; in process, no video, no loop-gain probes), cached by `key` (the run's train key)."""
+def pick(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cfg: DictConfig, cands: Sequence[Candidate],
+         demos, *, seed: int, trials: int, obs_signals: Sequence[str], key: str) -> tuple[int, list[int]]:
+    """(index of the candidate to execute, validation successes of every candidate): each of
+    `cands` in `trials` validation trials of `evaluate_cfg`'s execution (its period and low-pass;
+    in process, no video, no loop-gain probes), cached by `key` (the run's train key)."""
     cfg = OmegaConf.merge(evaluate_cfg, {"split": "validation", "trials": int(trials), "video": False,
                                          "stability_every": None, "link": "inprocess", "link_address": None,
                                          "link_key_file": None})
     pick_key = hashlib.sha256(json.dumps([key, OmegaConf.to_container(cfg, resolve=True)],
                                          sort_keys=True).encode()).hexdigest()[:16]
     counts = []
-    for i, member in enumerate(ensemble.members):
-        folder = Path(run_dir) / member_key(i)
-        cached = _cached(folder / PICK_FILE, pick_key)
+    for c in cands:
+        cached = _cached(c.folder / PICK_FILE, pick_key)
         if cached is None:
-            summary = evaluate_online(cfg, task_cfg, bilateral_cfg, member, demos, folder, seed=seed,
-                                      obs_signals=obs_signals, label=f"{type(member).__name__} member {i}",
-                                      figures=False)
+            summary = evaluate_online(cfg, task_cfg, bilateral_cfg, c.model, demos, c.folder, seed=seed,
+                                      obs_signals=obs_signals, figures=False,
+                                      label=f"{type(c.model).__name__} member {c.member} epoch {c.epoch}")
             cached = int(summary["successes"] or 0)
-            atomic_write_json(folder / PICK_FILE, {"key": pick_key, "successes": cached, "trials": int(trials)})
+            atomic_write_json(c.folder / PICK_FILE, {"key": pick_key, "successes": cached, "trials": int(trials)})
         counts.append(cached)
-    best = choose(counts, val_losses)
-    log.info("pick: member %d of %d (validation successes %s of %d each)", best, len(counts), counts, trials)
+    best = choose(counts, [c.val_loss for c in cands])
+    log.info("pick: member %d, epoch %d, of %d candidates (validation successes %s of %d each)",
+             cands[best].member, cands[best].epoch, len(cands), counts, trials)
     return best, counts
 
 

@@ -37,6 +37,17 @@ CHECKSUM = "sha256"  # metadata field of the checksum
 MODEL_FILE = "model.safetensors"  # best-validation weights: the policy of the run
 
 
+def snapshot_epochs(every: int | None, epochs: int) -> list[int]:
+    """The epochs at whose end a trained encoder keeps its weights for `train.pick` (every
+    `train.pick_every` epochs: every, 2 every, ... up to `epochs`; None: none)."""
+    return [] if every is None else list(range(int(every), int(epochs) + 1, int(every)))
+
+
+def snapshot_dir(run_dir: str | Path, epoch: int) -> Path:
+    """The folder of an encoder's weights at the end of `epoch` (its own `MODEL_FILE`) in `run_dir`."""
+    return Path(run_dir) / f"epoch{int(epoch)}"
+
+
 class CheckpointError(ValueError):
     """A checkpoint that is missing, unreadable or not one of ours."""
 

@@ -39,7 +39,7 @@ from ssm_imitation.keys import ACTION, EPISODE, OBSERVATION
 from ssm_imitation.models.ensemble import SeedEnsemble, member_key
 from ssm_imitation.models.sequence import final_state, run_sequence
 from ssm_imitation.seeding import derive_seed, numpy_rng
-from ssm_imitation.policy.checkpoint import MODEL_FILE, build_model, save_checkpoint
+from ssm_imitation.policy.checkpoint import MODEL_FILE, build_model, save_checkpoint, snapshot_dir, snapshot_epochs
 from ssm_imitation.train.checkpoint import TRAIN_STATE_FILE, check_train_state, load_train_state, save_train_state
 from ssm_imitation.train.device import resolve_device
 from ssm_imitation.train.refit import refit_head
@@ -109,7 +109,8 @@ def train_key(cfg: DictConfig) -> str:
     mean = parts["train"].get("pick", "mean") == "mean"  # the key of the runs before the pick
     parts["train"] = {k: v for k, v in parts["train"].items() if k not in ("checkpoint_every", "device")
                       and not (k == "members" and v == 1)  # one encoder: the key of the runs before members
-                      and not (mean and k in ("pick", "pick_trials"))}
+                      and not (mean and k in ("pick", "pick_trials"))
+                      and not (k == "pick_every" and v is None)}  # the key of the runs before pick_every
     if "collect" in parts:  # how the demos are collected (workers) is not what they are
         parts["collect"] = collection_identity(parts["collect"])
     if isinstance(parts.get("model"), dict):  # how the scan is computed: the same numbers to rounding
@@ -295,7 +296,7 @@ def train(train_cfg: DictConfig, model_cfg: DictConfig, window_cfg: DictConfig, 
         fit_args = dict(ids=(fit_ids, val_ids), episodes=(fit, val), label=demos.meta["task"]["name"], logger=logger,
                         objective=objective, obs_signals=list(demos.meta["collect"]["obs_signals"]), figures=figures)
         members = int(tc.get("members", 1))
-        if members > 1:
+        if members > 1 or tc.get("pick", "mean") == "validation":
             return _fit_members(tc, model_cfg, window_cfg.length, run_dir, seed=train_seed, members=members, key=key,
                                 record=record, **fit_args)
         return _fit(tc, model_cfg, window_cfg.length, run_dir, seed=train_seed, key=key, record=record, **fit_args)
@@ -331,6 +332,9 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
     val_batch = make_batch(val, int(tc.horizon), model.chunk).to(device)
     history: list[dict] = []
     best = {"epoch": 0, "val_loss": math.inf, "weights": None}
+    keep = set(snapshot_epochs(tc.get("pick_every") if tc.get("pick", "mean") == "validation" else None,
+                               int(tc.epochs)))
+    snapshots: dict[int, dict] = {}  # epoch -> weights at its end, for the pick (train.pick_every)
     saved = load_train_state(run_dir / TRAIN_STATE_FILE)
     resumed_from = None
     if saved is not None:
@@ -342,7 +346,7 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
         optimizer.load_state_dict(saved["optimizer"])
         torch.set_rng_state(saved["torch_rng"])
         gen.set_state(saved["shuffle_rng"])
-        history, best = saved["history"], saved["best"]
+        history, best, snapshots = saved["history"], saved["best"], saved.get("snapshots", {})
         resumed_from = len(history)
         log.info("resuming %s from epoch %d", run_dir, resumed_from)
 
@@ -353,7 +357,8 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
         _write_loss_curve(run_dir, history)
         save_train_state(run_dir / TRAIN_STATE_FILE, {
             "key": key, "model": _on_cpu(model.state_dict()), "optimizer": optimizer.state_dict(),
-            "torch_rng": torch.get_rng_state(), "shuffle_rng": gen.get_state(), "history": history, "best": best})
+            "torch_rng": torch.get_rng_state(), "shuffle_rng": gen.get_state(), "history": history, "best": best,
+            **({"snapshots": snapshots} if keep else {})})
 
     epochs = int(tc.epochs)
     bar = tqdm(range(len(history), epochs), initial=len(history), total=epochs,
@@ -375,6 +380,8 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
                               f" {fix} (train.lr={tc.lr}, train.grad_clip={tc.grad_clip})")
         if val_loss < best["val_loss"]:
             best = {"epoch": epoch + 1, "val_loss": val_loss, "weights": _on_cpu(model.state_dict())}
+        if epoch + 1 in keep:
+            snapshots[epoch + 1] = _on_cpu(model.state_dict())
         bar.set_postfix(train=f"{train_loss:.4f}", val=f"{val_loss:.4f}", best=best["epoch"])
         if (epoch + 1) % int(tc.checkpoint_every) == 0 or epoch + 1 == epochs:
             checkpoint()
@@ -396,6 +403,15 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
                 "refit": True}
         log.info("head refit by least squares (%s): val %.5f", refit, best["val_loss"])
         checkpoint()
+    for e in sorted(set(snapshots) - {best["epoch"]}):  # the pick's other candidates, refit as the best is
+        model.load_state_dict(snapshots[e])
+        if refit != "none":
+            every = fit_batches.padded
+            refit_head(model, every, plan.weights(every.targets, every.masks), refit)
+        info = {"train_key": key, "best_epoch": e, "best_val_loss": validation_loss(model, val_batch, plan),
+                "epochs_trained": e, "epochs": int(tc.epochs), "complete": True}
+        save_checkpoint(snapshot_dir(run_dir, e) / MODEL_FILE, _on_cpu(model.state_dict()), record, info)
+    model.load_state_dict(best["weights"])
     model.cpu().eval()  # executed on the CPU (Mamba's fused step kernel) whatever it trained on
     log.info("trained %d epochs, best val %.5f at epoch %d", len(history), best["val_loss"], best["epoch"])
     return TrainResult(model=model, checkpoint=run_dir / MODEL_FILE, history=history, best_epoch=best["epoch"],
@@ -408,7 +424,8 @@ def _fit_members(tc: DictConfig, model_cfg: DictConfig, window_length: int | Non
     """A seed ensemble (`train.members`): member i trained by `_fit` from training seed
     seed * members + i in run_dir/member<i> (its own checkpoint, loss curve and resumable state, a
     run of one encoder), then their `SeedEnsemble` as the run's checkpoint (unless `train.pick`
-    chooses one of them), with its own validation loss. The history is member 0's; the summary lists every member's."""
+    chooses among them; with one member, the pick's, the model is that member), with its own
+    validation loss. The history is member 0's; the summary lists every member's."""
     seeds = [seed * members + i for i in range(members)]
     results = []
     for i, member_seed in enumerate(seeds):
@@ -417,7 +434,7 @@ def _fit_members(tc: DictConfig, model_cfg: DictConfig, window_length: int | Non
         args = {**fit_args, "logger": fit_args.get("logger") if i == 0 else None}  # member 0's curves logged
         results.append(_fit(tc, model_cfg, window_length, run_dir / member_key(i), seed=member_seed,
                             key=f"{key}/{member_key(i)}", record=member_record, **args))
-    ensemble = SeedEnsemble([r.model for r in results]).eval()
+    ensemble = SeedEnsemble([r.model for r in results]).eval() if members > 1 else results[0].model
     horizon, (fit, val) = int(tc.horizon), fit_args["episodes"]
     plan = LossPlan.of(fit_args.get("objective"), horizon, fit)
     val_loss = validation_loss(ensemble, make_batch(val, horizon, ensemble.chunk), plan)
@@ -425,7 +442,8 @@ def _fit_members(tc: DictConfig, model_cfg: DictConfig, window_length: int | Non
         info = {"train_key": key, "members": members, "best_val_loss": val_loss, "epochs": int(tc.epochs),
                 "complete": True}
         save_checkpoint(run_dir / MODEL_FILE, ensemble.state_dict(), record, info)
-    log.info("seed ensemble of %d members (training seeds %d-%d): val %.5f", members, seeds[0], seeds[-1], val_loss)
+    if members > 1:
+        log.info("seed ensemble of %d members (training seeds %d-%d): val %.5f", members, seeds[0], seeds[-1], val_loss)
     first = results[0]
     return TrainResult(model=ensemble, checkpoint=run_dir / MODEL_FILE, history=first.history,
                        best_epoch=first.best_epoch, best_val_loss=val_loss, fit_episodes=first.fit_episodes,
