@@ -193,8 +193,9 @@ def _stages(cfg: DictConfig, run_dir: Path, choices: dict, key: str, folder: Pat
         lender = borrow_training(run_dir, key, share_from) if share_from is not None else None
         if lender is not None:
             log.info("train: the same training (key %s) finished in %s; taken from there", key, lender)
+        enough = _enough(cfg, run_dir, key, demos) if cfg.train.pick_target is not None else None
         result = train(cfg.train, cfg.model, cfg.window, demos, run_dir, seed=seed, key=key, record=resolved(cfg),
-                       logger=logger, objective=cfg.get("objective"), figures=figures)
+                       logger=logger, objective=cfg.get("objective"), figures=figures, enough=enough)
         policy = result.model
         trained = metrics.get("train") or {}
         lender = lender or (trained.get("borrowed_from") if trained.get("key") == key else None)
@@ -241,23 +242,44 @@ def _stages(cfg: DictConfig, run_dir: Path, choices: dict, key: str, folder: Pat
     return metrics
 
 
+def _pick_args(cfg: DictConfig, key: str, demos) -> dict:
+    """The arguments of `evaluate.pick.validation_successes` for this run, but the candidates."""
+    return dict(evaluate_cfg=cfg.evaluate, task_cfg=cfg.task, bilateral_cfg=cfg.bilateral, demos=demos,
+                seed=int(cfg.seed), trials=int(cfg.train.pick_trials), obs_signals=list(cfg.collect.obs_signals),
+                key=key)
+
+
+def _enough(cfg: DictConfig, run_dir: Path, key: str, demos):
+    """`train.pick_target`'s stop for the trainer: member i is enough when one of its candidates has
+    that many validation successes (their trials run now, and the pick reads their counts back)."""
+    from ssm_imitation.evaluate.pick import member_candidates, validation_successes
+
+    def enough(i: int, result) -> bool:
+        cands = member_candidates(run_dir, i, result.model, result.summary(), cfg.train.pick_every,
+                                  int(cfg.train.epochs))
+        return max(validation_successes(cands=cands, **_pick_args(cfg, key, demos))) >= int(cfg.train.pick_target)
+
+    return enough
+
+
 def _pick(cfg: DictConfig, run_dir: Path, key: str, result, demos, metrics: dict) -> tuple:
     """`train.pick=validation`: the candidate (a member's best-validation weights, or its weights
     at an epoch of `train.pick_every`) with the most validation successes (`evaluate.pick`)
     becomes the run's checkpoint and policy; metrics.json's train.pick says which, and every
     candidate's count. Returns (policy, metrics)."""
     from ssm_imitation.config import resolved
-    from ssm_imitation.evaluate.pick import candidates, pick
+    from ssm_imitation.evaluate.pick import candidates, choose, validation_successes
     from ssm_imitation.models import SeedEnsemble
     from ssm_imitation.policy.checkpoint import MODEL_FILE, save_checkpoint
     from ssm_imitation.report import update_metrics
 
-    trials = int(cfg.train.pick_trials)
     members = list(result.model.members) if isinstance(result.model, SeedEnsemble) else [result.model]
     cands = candidates(run_dir, members, result.members, cfg.train.pick_every, int(cfg.train.epochs))
-    best, counts = pick(cfg.evaluate, cfg.task, cfg.bilateral, cands, demos, seed=int(cfg.seed), trials=trials,
-                        obs_signals=list(cfg.collect.obs_signals), key=key)
-    chosen = cands[best]
+    counts = validation_successes(cands=cands, **_pick_args(cfg, key, demos))
+    chosen = cands[choose(counts, [c.val_loss for c in cands])]
+    trials = int(cfg.train.pick_trials)
+    log.info("pick: member %d, epoch %d, of %d candidates of %d members (validation successes %s of %d each)",
+             chosen.member, chosen.epoch, len(cands), len(members), counts, trials)
     record = {"member": chosen.member, "epoch": chosen.epoch, "seed": result.members[chosen.member]["seed"],
               "candidates": [[c.member, c.epoch] for c in cands], "successes": counts, "trials": trials}
     save_checkpoint(run_dir / MODEL_FILE, chosen.model.state_dict(), resolved(cfg),

@@ -83,7 +83,7 @@ def test_the_messages_say_what_is_allowed():
     assert one("collect.n_train=30") == ["collect.n_train=30: must be at most collect.n_demos (24)"]
     assert one("+train.epoch=5") == [
         "train.epoch=5: unknown key; train has epochs, batch_size, lr, weight_decay, grad_clip, horizon, "
-        "val_fraction, checkpoint_every, num_threads, seed, members, pick, pick_trials, pick_every, device, robust"]
+        "val_fraction, checkpoint_every, num_threads, seed, members, pick, pick_trials, pick_every, pick_target, device, robust"]
     assert describe(Train.model_fields["grad_clip"]) == "null or a number > 0"
 
 

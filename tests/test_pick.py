@@ -49,6 +49,13 @@ def test_pick_needs_candidates_and_keeps_the_train_key_of_the_runs_before():
                                                    "train.pick_every=null"]))
     assert train_key(picked) != train_key(compose(["+model=mamba", "train.members=2", "train.pick=validation",
                                                    "train.pick_every=20"]))
+    with pytest.raises(InvalidConfig, match="train.pick_target=5: must be null unless train.pick=validation"):
+        validate_config(compose(["+model=mamba", "train.pick_target=5"]), {"model": "mamba"})
+    with pytest.raises(InvalidConfig, match=r"train.pick_target=11: must be at most train.pick_trials \(10\)"):
+        validate_config(compose(["+model=mamba", "train.members=2", "train.pick=validation", "train.pick_target=11"]),
+                        {"model": "mamba"})
+    assert train_key(picked) != train_key(compose(["+model=mamba", "train.members=2", "train.pick=validation",
+                                                   "train.pick_target=9"]))
 
 
 def test_the_run_executes_its_best_member_by_validation_trials(tmp_path):
@@ -144,3 +151,23 @@ def test_the_snapshots_survive_an_interrupted_training(tmp_path, monkeypatch):
         a, _, _ = read_checkpoint(snapshot_dir(tmp_path / "a" / "member0", e))
         b, _, _ = read_checkpoint(snapshot_dir(tmp_path / "b" / "member0", e))
         assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_with_pick_target_the_members_stop_at_the_first_that_reaches_it(tmp_path):
+    """train.pick_target=0 is reached by member 0's first candidate: members 1 and 2 are never
+    trained, and the pick executes member 0. A target of 1 success is never reached in 3 s trials
+    (too short to place the cup): every member is trained."""
+    root = tmp_path / "demos"
+    base = [*SHORT, "train.members=3", f"data.root={root}"]
+    write_synthetic_demos(compose(base), LENGTHS)
+    cfg = compose([*base, "train.pick=validation", "train.pick_target=0", "stages=[train]"])
+    run_dir = tmp_path / "run"
+    metrics = run(cfg, run_dir, {"model": "mamba", "a_init": "learned"})
+    pick, members = metrics["train"]["pick"], metrics["train"]["members"]
+    assert len(members) == 1 and pick["member"] == 0 and pick["candidates"] == [[0, members[0]["best_epoch"]]]
+    assert (run_dir / "member0" / PICK_FILE).is_file() and not (run_dir / "member1").exists()
+    policy, chosen = load_policy(run_dir), load_policy(run_dir / "member0")
+    assert all(torch.equal(policy.state_dict()[k], v) for k, v in chosen.state_dict().items())
+    cfg = compose([*base, "train.pick=validation", "train.pick_target=1", "stages=[train]"])
+    metrics = run(cfg, tmp_path / "all", {"model": "mamba", "a_init": "learned"})
+    assert len(metrics["train"]["members"]) == 3 and metrics["train"]["pick"]["successes"] == [0, 0, 0]

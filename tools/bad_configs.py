@@ -91,6 +91,8 @@ BAD_PAIRS: list[tuple[tuple[str, ...], str]] = [
     (("train.pick=validation",), "train.pick"),
     (("train.pick_every=20",), "train.pick_every"),
     (("train.pick=validation", "train.pick_every=500"), "train.pick_every"),
+    (("train.pick_target=5",), "train.pick_target"),
+    (("train.members=2", "train.pick=validation", "train.pick_target=11"), "train.pick_target"),
 ]
 
 

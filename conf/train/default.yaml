@@ -16,4 +16,6 @@ pick: mean              # with members > 1: execute the members' mean (mean), or
 pick_trials: 10         # validation trials per candidate with pick=validation (evaluate.split=validation seeds, never the test trials)
 pick_every: null        # with pick=validation: each member's weights at every this many epochs are candidates too,
                         #   beside its best-validation weights (robomimic's rollout rate); null = those alone
+pick_target: null       # with pick=validation: train the members one by one and stop at the first whose candidate has at
+                        #   least this many of the pick_trials successes (at most `members`); null = train them all
 # robust: the robustness measures, from the config group robust/ (conf/robust/*.yaml)

@@ -264,6 +264,7 @@ class Train(Group):
     pick: Literal["mean", "validation"] = "mean"  # how a seed ensemble executes: its mean, or its best member (evaluate/pick.py)
     pick_trials: Size(MAX_TRIALS) = 10  # validation trials per candidate with pick=validation
     pick_every: Size(MAX_EPOCHS) | None = None  # with pick=validation: each member's weights every this many epochs are candidates too
+    pick_target: UpTo(MAX_TRIALS) | None = None  # with pick=validation: members trained one by one until a candidate has this many successes
     device: Literal["cpu", "cuda", "auto"] = "cpu"  # where training runs; auto = cuda when there is one
     robust: Robust
 
@@ -570,6 +571,11 @@ def _pick_needs_candidates(c: dict, choices: dict):
             yield Problem("train.pick_every", t["pick_every"], "must be null unless train.pick=validation")
         elif t["pick_every"] > t["epochs"]:
             yield Problem("train.pick_every", t["pick_every"], f"must be at most train.epochs ({t['epochs']})")
+    if t["pick_target"] is not None:
+        if t["pick"] != "validation":
+            yield Problem("train.pick_target", t["pick_target"], "must be null unless train.pick=validation")
+        elif t["pick_target"] > t["pick_trials"]:
+            yield Problem("train.pick_target", t["pick_target"], f"must be at most train.pick_trials ({t['pick_trials']})")
 
 
 @rule("evaluate")

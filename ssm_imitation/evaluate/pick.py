@@ -7,7 +7,9 @@ best rollout success. The candidates are each member's best-validation weights
 (`<run>/member<i>/epoch<E>/`, written by the trainer). Each runs `trials` trials of the
 validation split (seeds disjoint from the test trials and the demonstrations) in its own folder
 (the records of any closed-loop evaluation; `pick.json` there caches its count by key), and the
-candidate with the most successes is executed (`choose`). The test trials never enter the choice.
+candidate with the most successes is executed (`choose`). With `train.pick_target` the app trains
+the members one by one and stops at the first with a candidate of that many successes. The test
+trials never enter the choice.
 """
 
 from __future__ import annotations
@@ -43,21 +45,25 @@ class Candidate:
     folder: Path  # its validation trials' records and PICK_FILE
 
 
+def member_candidates(run_dir: str | Path, i: int, model: torch.nn.Module, summary: dict, every: int | None,
+                      epochs: int) -> list[Candidate]:
+    """Member i's candidates: its best-validation weights (`model`; `summary` its training summary),
+    then its weights at the epochs of `snapshot_epochs(every, epochs)` but its best."""
+    folder = Path(run_dir) / member_key(i)
+    best = int(summary["best_epoch"])
+    out = [Candidate(i, best, model, float(summary["best_val_loss"]), folder)]
+    for epoch in snapshot_epochs(every, epochs):
+        if epoch != best:
+            where = snapshot_dir(folder, epoch)
+            out.append(Candidate(i, epoch, load_policy(where), float(read_checkpoint(where)[2]["best_val_loss"]), where))
+    return out
+
+
 def candidates(run_dir: str | Path, members: Sequence[torch.nn.Module], summaries: Sequence[dict],
                every: int | None, epochs: int) -> list[Candidate]:
-    """Member by member: its best-validation weights (`members[i]`, `summaries[i]` its training
-    summary), then its weights at the epochs of `snapshot_epochs(every, epochs)` but its best."""
-    out = []
-    for i, (model, summary) in enumerate(zip(members, summaries)):
-        folder = Path(run_dir) / member_key(i)
-        best = int(summary["best_epoch"])
-        out.append(Candidate(i, best, model, float(summary["best_val_loss"]), folder))
-        for epoch in snapshot_epochs(every, epochs):
-            if epoch != best:
-                where = snapshot_dir(folder, epoch)
-                out.append(Candidate(i, epoch, load_policy(where), float(read_checkpoint(where)[2]["best_val_loss"]),
-                                     where))
-    return out
+    """Every member's candidates (`member_candidates`), member by member."""
+    return [c for i, (m, s) in enumerate(zip(members, summaries)) for c in member_candidates(run_dir, i, m, s, every,
+                                                                                             epochs)]
 
 
 def choose(successes: Sequence[int], val_losses: Sequence[float]) -> int:
@@ -68,11 +74,12 @@ def choose(successes: Sequence[int], val_losses: Sequence[float]) -> int:
     return min(range(len(successes)), key=lambda i: (-int(successes[i]), float(val_losses[i]), i))
 
 
-def pick(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cfg: DictConfig, cands: Sequence[Candidate],
-         demos, *, seed: int, trials: int, obs_signals: Sequence[str], key: str) -> tuple[int, list[int]]:
-    """(index of the candidate to execute, validation successes of every candidate): each of
-    `cands` in `trials` validation trials of `evaluate_cfg`'s execution (its period and low-pass;
-    in process, no video, no loop-gain probes), cached by `key` (the run's train key)."""
+def validation_successes(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cfg: DictConfig,
+                         cands: Sequence[Candidate], demos, *, seed: int, trials: int, obs_signals: Sequence[str],
+                         key: str) -> list[int]:
+    """The successes of each of `cands` in `trials` validation trials of `evaluate_cfg`'s execution
+    (its period and low-pass; in process, no video, no loop-gain probes), cached by `key` (the
+    run's train key) in each candidate's folder."""
     cfg = OmegaConf.merge(evaluate_cfg, {"split": "validation", "trials": int(trials), "video": False,
                                          "stability_every": None, "link": "inprocess", "link_address": None,
                                          "link_key_file": None})
@@ -88,10 +95,7 @@ def pick(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cfg: DictConf
             cached = int(summary["successes"] or 0)
             atomic_write_json(c.folder / PICK_FILE, {"key": pick_key, "successes": cached, "trials": int(trials)})
         counts.append(cached)
-    best = choose(counts, [c.val_loss for c in cands])
-    log.info("pick: member %d, epoch %d, of %d candidates (validation successes %s of %d each)",
-             cands[best].member, cands[best].epoch, len(cands), counts, trials)
-    return best, counts
+    return counts
 
 
 def _cached(path: Path, key: str) -> int | None:

@@ -24,6 +24,7 @@ import json
 import logging
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -110,7 +111,7 @@ def train_key(cfg: DictConfig) -> str:
     parts["train"] = {k: v for k, v in parts["train"].items() if k not in ("checkpoint_every", "device")
                       and not (k == "members" and v == 1)  # one encoder: the key of the runs before members
                       and not (mean and k in ("pick", "pick_trials"))
-                      and not (k == "pick_every" and v is None)}  # the key of the runs before pick_every
+                      and not (k in ("pick_every", "pick_target") and v is None)}  # the key before these options
     if "collect" in parts:  # how the demos are collected (workers) is not what they are
         parts["collect"] = collection_identity(parts["collect"])
     if isinstance(parts.get("model"), dict):  # how the scan is computed: the same numbers to rounding
@@ -265,7 +266,7 @@ def _write_loss_curve(run_dir: Path, history: list[dict]) -> None:
 
 def train(train_cfg: DictConfig, model_cfg: DictConfig, window_cfg: DictConfig, demos, run_dir: str | Path, *,
           seed: int, key: str, record: dict, logger=None, objective: DictConfig | None = None,
-          figures: bool = True) -> TrainResult:
+          figures: bool = True, enough: Callable[[int, TrainResult], bool] | None = None) -> TrainResult:
     """Train the encoder of `model_cfg` on `demos` (a `Demos`); checkpoints and loss curves go to `run_dir`
     (the curve's figure too, with `figures`).
 
@@ -275,7 +276,8 @@ def train(train_cfg: DictConfig, model_cfg: DictConfig, window_cfg: DictConfig, 
     `key` (`train_key`) identifies the run for resuming; `record` (the resolved run config, plain
     data) is stored with the weights, so `load_policy` can rebuild the encoder. A finished run of
     the same key in `run_dir` is returned without training again; an unfinished one resumes from
-    `train_state.pt`. `logger` (a `torchrl.record.loggers.Logger`, optional) gets per epoch
+    `train_state.pt`. `enough(i, result)`, where given, is asked after each member i of a seed
+    ensemble is trained (`train.pick_target`): True trains no more members. `logger` (a `torchrl.record.loggers.Logger`, optional) gets per epoch
     train/loss, train/val_loss, train/lr, train/grad_norm and train/epoch_time_s (step = epoch;
     after a resume, the epochs since the last checkpoint are logged again).
     """
@@ -298,7 +300,7 @@ def train(train_cfg: DictConfig, model_cfg: DictConfig, window_cfg: DictConfig, 
         members = int(tc.get("members", 1))
         if members > 1 or tc.get("pick", "mean") == "validation":
             return _fit_members(tc, model_cfg, window_cfg.length, run_dir, seed=train_seed, members=members, key=key,
-                                record=record, **fit_args)
+                                record=record, enough=enough, **fit_args)
         return _fit(tc, model_cfg, window_cfg.length, run_dir, seed=train_seed, key=key, record=record, **fit_args)
     finally:
         torch.set_num_threads(threads)
@@ -420,12 +422,14 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
 
 
 def _fit_members(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_dir: Path, *, seed: int,
-                 members: int, key: str, record: dict, **fit_args) -> TrainResult:
+                 members: int, key: str, record: dict, enough: Callable[[int, TrainResult], bool] | None = None,
+                 **fit_args) -> TrainResult:
     """A seed ensemble (`train.members`): member i trained by `_fit` from training seed
     seed * members + i in run_dir/member<i> (its own checkpoint, loss curve and resumable state, a
     run of one encoder), then their `SeedEnsemble` as the run's checkpoint (unless `train.pick`
     chooses among them; with one member, the pick's, the model is that member), with its own
-    validation loss. The history is member 0's; the summary lists every member's."""
+    validation loss. `enough` (see `train`) may stop before the last member. The history is member
+    0's; the summary lists every trained member's."""
     seeds = [seed * members + i for i in range(members)]
     results = []
     for i, member_seed in enumerate(seeds):
@@ -434,7 +438,10 @@ def _fit_members(tc: DictConfig, model_cfg: DictConfig, window_length: int | Non
         args = {**fit_args, "logger": fit_args.get("logger") if i == 0 else None}  # member 0's curves logged
         results.append(_fit(tc, model_cfg, window_length, run_dir / member_key(i), seed=member_seed,
                             key=f"{key}/{member_key(i)}", record=member_record, **args))
-    ensemble = SeedEnsemble([r.model for r in results]).eval() if members > 1 else results[0].model
+        if enough is not None and i + 1 < members and enough(i, results[-1]):
+            break
+    seeds = seeds[:len(results)]
+    ensemble = SeedEnsemble([r.model for r in results]).eval() if len(results) > 1 else results[0].model
     horizon, (fit, val) = int(tc.horizon), fit_args["episodes"]
     plan = LossPlan.of(fit_args.get("objective"), horizon, fit)
     val_loss = validation_loss(ensemble, make_batch(val, horizon, ensemble.chunk), plan)
@@ -442,8 +449,9 @@ def _fit_members(tc: DictConfig, model_cfg: DictConfig, window_length: int | Non
         info = {"train_key": key, "members": members, "best_val_loss": val_loss, "epochs": int(tc.epochs),
                 "complete": True}
         save_checkpoint(run_dir / MODEL_FILE, ensemble.state_dict(), record, info)
-    if members > 1:
-        log.info("seed ensemble of %d members (training seeds %d-%d): val %.5f", members, seeds[0], seeds[-1], val_loss)
+    if len(results) > 1:
+        log.info("seed ensemble of %d members (training seeds %d-%d): val %.5f", len(results), seeds[0], seeds[-1],
+                 val_loss)
     first = results[0]
     return TrainResult(model=ensemble, checkpoint=run_dir / MODEL_FILE, history=first.history,
                        best_epoch=first.best_epoch, best_val_loss=val_loss, fit_episodes=first.fit_episodes,
