@@ -18,3 +18,20 @@ def _default_sigint() -> None:
 def interruptible_popen(cmd: list[str], **kwargs) -> subprocess.Popen:
     """`subprocess.Popen(cmd, **kwargs)` whose child starts with SIGINT at its default action."""
     return subprocess.Popen(cmd, preexec_fn=_default_sigint, **kwargs)
+
+
+def interrupt_training_at(monkeypatch, epoch_call: int):
+    """Make the trainer's `epoch_call`-th epoch (counted from 1, in this process) raise
+    KeyboardInterrupt, as a Ctrl-C there would; returns a function that restores the trainer."""
+    from ssm_imitation.train import trainer
+
+    real, calls = trainer._train_epoch, []
+
+    def interrupted(*args):
+        calls.append(1)
+        if len(calls) == epoch_call:
+            raise KeyboardInterrupt
+        return real(*args)
+
+    monkeypatch.setattr(trainer, "_train_epoch", interrupted)
+    return lambda: monkeypatch.setattr(trainer, "_train_epoch", real)

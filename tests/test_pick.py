@@ -6,18 +6,17 @@ import json
 
 import pytest
 import torch
+from interrupt import interrupt_training_at
 from synthetic_demos import write_synthetic_demos
 
 from ssm_imitation import load_policy
 from ssm_imitation.__main__ import run
-from ssm_imitation.config import compose
+from ssm_imitation.config import compose, resolved
 from ssm_imitation.config_schema import InvalidConfig, validate_config
 from ssm_imitation.evaluate.pick import PICK_FILE, choose
 from ssm_imitation.models import SeedEnsemble
 from ssm_imitation.policy.checkpoint import read_checkpoint, snapshot_dir
 from ssm_imitation.train import train, train_key
-from ssm_imitation.train import trainer as trainer_mod
-from ssm_imitation.config import resolved
 
 LENGTHS = [30, 34, 30, 32, 31, 33]  # model steps per synthetic demo (3 s at 100 ms)
 SHORT = ["+model=mamba", "task=cup_placing", "task.max_duration=3.0", "collect.n_demos=6", "collect.n_train=4",
@@ -131,18 +130,10 @@ def test_the_snapshots_survive_an_interrupted_training(tmp_path, monkeypatch):
                      record=resolved(cfg))
 
     straight = fit(tmp_path / "a")
-    real, calls = trainer_mod._train_epoch, []
-
-    def interrupted(*args):
-        calls.append(1)
-        if len(calls) == 2:
-            raise KeyboardInterrupt
-        return real(*args)
-
-    monkeypatch.setattr(trainer_mod, "_train_epoch", interrupted)
+    restore = interrupt_training_at(monkeypatch, 2)
     with pytest.raises(KeyboardInterrupt):
         fit(tmp_path / "b")
-    monkeypatch.setattr(trainer_mod, "_train_epoch", real)
+    restore()
     resumed = fit(tmp_path / "b")
     assert resumed.resumed_from_epoch == 1
     epochs = [e for e in (1, 2, 3) if e != straight.members[0]["best_epoch"]]

@@ -6,6 +6,7 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 from tensordict import TensorDict
+from interrupt import interrupt_training_at
 from synthetic_demos import write_synthetic_demos
 
 from ssm_imitation import load_policy
@@ -144,19 +145,11 @@ def test_checkpoint_reload_gives_identical_predictions(trained, demos):
 
 def test_resume_after_interruption_ends_like_an_uninterrupted_run(demos, tmp_path, monkeypatch):
     straight = fit(tiny_cfg(tmp_path / "a"), demos, tmp_path / "a")
-    real, calls = trainer_mod._train_epoch, []
-
-    def interrupted(*args):
-        calls.append(1)
-        if len(calls) == 3:
-            raise KeyboardInterrupt
-        return real(*args)
-
-    monkeypatch.setattr(trainer_mod, "_train_epoch", interrupted)
+    restore = interrupt_training_at(monkeypatch, 3)
     with pytest.raises(KeyboardInterrupt):
         fit(tiny_cfg(tmp_path / "b"), demos, tmp_path / "b")
     assert len(load_train_state(tmp_path / "b" / TRAIN_STATE_FILE)["history"]) == 2
-    monkeypatch.setattr(trainer_mod, "_train_epoch", real)
+    restore()
     resumed = fit(tiny_cfg(tmp_path / "b"), demos, tmp_path / "b")
     assert resumed.resumed_from_epoch == 2
     assert [h["train_loss"] for h in resumed.history] == [h["train_loss"] for h in straight.history]
