@@ -363,6 +363,10 @@ def test_trial_placements_are_within_5_mm_and_differ(home):
     mm = [t.placement_mm for t in trials]
     assert all(0 < m <= 5.0 for m in mm), mm
     assert len(set(mm)) == 4  # each trial seed places the cup anew
+    for t in trials:  # the record's scene draw is where the cup started
+        r = trial_record(t, 0.1, 2.0, None, None)
+        assert np.hypot(r["object_dx_mm"], r["object_dy_mm"]) == pytest.approx(t.placement_mm, abs=1e-3)
+        assert r["mass_scale"] == t.scene["mass_scale"]
 
 
 class Step(TensorDictModuleBase):

@@ -191,7 +191,8 @@ def trial_record(trial: Trial, dt: float, cutoff_hz: float, demos_pos: list[np.n
         "phase": trial.phase, **{f"t_{p}": trial.phase_times.get(p) for p in PHASES},
         "left_envelope_s": None if exit_ is None else exit_[0], "left_envelope_in": None if exit_ is None else exit_[1],
         "wall_contacts": len(fixture), "first_wall_contact_s": fixture[0] if fixture else None,
-        "placement_mm": trial.placement_mm, "saturated": trial.saturated, "at_joint_limit": trial.at_joint_limit,
+        "placement_mm": trial.placement_mm, **scene_fields(trial.scene),
+        "saturated": trial.saturated, "at_joint_limit": trial.at_joint_limit,
         "held_commands": trial.held_commands,
         "steps": len(trial.reference), "duration_s": round(len(trial.reference) * dt, 6),
         "jerk_reference": M.mean_squared_jerk(ref_arm, dt) if long else None,
@@ -206,6 +207,21 @@ def trial_record(trial: Trial, dt: float, cutoff_hz: float, demos_pos: list[np.n
         "stops_after_two": updown.stops_after(trial.follower, dt, n_cycles) if updown is not None and long else None,
         **{f"link_{k}": None if trial.link is None else trial.link[k] for k in LINK_FIELDS},
     }
+
+
+SCENE_FIELDS = ("object_dx_mm", "object_dy_mm", "target_dx_mm", "target_dy_mm", "target_height_mm", "mass_scale",
+                "friction_scale")
+
+
+def scene_fields(scene: dict | None) -> dict:
+    """A trial's scene draw (`Scene.as_dict`) as record fields: the object's and the target's
+    offsets from their places (mm, table x/y), the target pad's height (mm), the mass and friction
+    factors; None where the trial drew no scene."""
+    if scene is None:
+        return dict.fromkeys(SCENE_FIELDS)
+    (ox, oy), (tx, ty) = scene["object_offset"], scene["target_offset"]
+    return dict(zip(SCENE_FIELDS, (1e3 * ox, 1e3 * oy, 1e3 * tx, 1e3 * ty, 1e3 * scene["target_height"],
+                                   scene["mass_scale"], scene["friction_scale"])))
 
 
 LINK_FIELDS = ("rtt_p50_ms", "rtt_p99_ms", "rtt_max_ms", "replies", "misses", "stopped", "held")  # None in-process
