@@ -277,9 +277,11 @@ def train(train_cfg: DictConfig, model_cfg: DictConfig, window_cfg: DictConfig, 
     data) is stored with the weights, so `load_policy` can rebuild the encoder. A finished run of
     the same key in `run_dir` is returned without training again; an unfinished one resumes from
     `train_state.pt`. `enough(i, result)`, where given, is asked after each member i of a seed
-    ensemble is trained (`train.pick_target`): True trains no more members. `logger` (a `torchrl.record.loggers.Logger`, optional) gets per epoch
-    train/loss, train/val_loss, train/lr, train/grad_norm and train/epoch_time_s (step = epoch;
-    after a resume, the epochs since the last checkpoint are logged again).
+    ensemble is trained (`train.pick_target`): True trains no more members. `logger` (a
+    `torchrl.record.loggers.Logger`, optional) gets per epoch train/loss, train/val_loss, train/lr,
+    train/grad_norm and train/epoch_time_s (step = epoch; after a resume, the epochs since the last
+    checkpoint are logged again). With `train.pick_every` each member also writes its weights at
+    those epochs, refit as its best ones, to `<member>/epoch<E>/model.safetensors`.
     """
     run_dir = Path(run_dir)
     tc = train_cfg
