@@ -27,7 +27,7 @@ from omegaconf import DictConfig, OmegaConf
 from ssm_imitation.evaluate.online import evaluate_online
 from ssm_imitation.files import atomic_write_json
 from ssm_imitation.models.ensemble import member_key
-from ssm_imitation.policy.checkpoint import load_policy, read_checkpoint, snapshot_dir, snapshot_epochs
+from ssm_imitation.policy.checkpoint import load_checkpoint, snapshot_dir, snapshot_epochs
 
 log = logging.getLogger(__name__)
 
@@ -55,7 +55,8 @@ def member_candidates(run_dir: str | Path, i: int, model: torch.nn.Module, summa
     for epoch in snapshot_epochs(every, epochs):
         if epoch != best:
             where = snapshot_dir(folder, epoch)
-            out.append(Candidate(i, epoch, load_policy(where), float(read_checkpoint(where)[2]["best_val_loss"]), where))
+            snapshot, info = load_checkpoint(where)
+            out.append(Candidate(i, epoch, snapshot, float(info["best_val_loss"]), where))
     return out
 
 

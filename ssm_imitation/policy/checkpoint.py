@@ -131,7 +131,13 @@ def build_model(model_cfg):
 
 
 def load_policy(path: str | Path):
-    """The trained encoder of a run folder or checkpoint file, in eval and step mode (a
+    """The trained encoder of a run folder or checkpoint file (`load_checkpoint` without its info)."""
+    return load_checkpoint(path)[0]
+
+
+def load_checkpoint(path: str | Path) -> tuple:
+    """(the trained encoder, the training info) of a run folder or checkpoint file, read once: the
+    encoder in eval and step mode (a
     `SeedEnsemble` of `train.members` encoders where the run trained several; the one encoder its
     info names, `picked_member`, where `train.pick` chose one of them).
 
@@ -157,4 +163,4 @@ def load_policy(path: str | Path):
     except RuntimeError as e:
         raise CheckpointError(f"{file} does not fit {config['model']['_target_']}"
                               f"{f' x {members}' if members > 1 else ''}: {e}") from e
-    return model.eval()
+    return model.eval(), info

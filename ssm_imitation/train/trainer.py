@@ -398,23 +398,28 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
 
         plot_loss_curve(history, run_dir / LOSS_PNG)
 
-    model.load_state_dict(best["weights"])
     refit = "none" if objective is None else str(objective.get("refit_head", "none"))
+
+    def refit_scored(weights: dict) -> float:
+        """Load `weights`, refit the head (objective.refit_head) on the fitting demos; the validation loss."""
+        model.load_state_dict(weights)
+        if refit != "none":
+            every = fit_batches.padded  # the fitting demos, one batch
+            refit_head(model, every, plan.weights(every.targets, every.masks), refit)
+        return validation_loss(model, val_batch, plan)
+
     if refit != "none" and not best.get("refit"):
-        every = fit_batches.padded  # the fitting demos, one batch
-        refit_head(model, every, plan.weights(every.targets, every.masks), refit)
-        best = {**best, "val_loss": validation_loss(model, val_batch, plan), "weights": _on_cpu(model.state_dict()),
+        best = {**best, "val_loss": refit_scored(best["weights"]), "weights": _on_cpu(model.state_dict()),
                 "refit": True}
         log.info("head refit by least squares (%s): val %.5f", refit, best["val_loss"])
         checkpoint()
     for e in sorted(set(snapshots) - {best["epoch"]}):  # the pick's other candidates, refit as the best is
-        model.load_state_dict(snapshots[e])
-        if refit != "none":
-            every = fit_batches.padded
-            refit_head(model, every, plan.weights(every.targets, every.masks), refit)
-        info = {"train_key": key, "best_epoch": e, "best_val_loss": validation_loss(model, val_batch, plan),
+        file = snapshot_dir(run_dir, e) / MODEL_FILE
+        if finished_before and file.is_file():  # this training wrote it (the state's key is this run's)
+            continue
+        info = {"train_key": key, "best_epoch": e, "best_val_loss": refit_scored(snapshots[e]),
                 "epochs_trained": e, "epochs": int(tc.epochs), "complete": True}
-        save_checkpoint(snapshot_dir(run_dir, e) / MODEL_FILE, _on_cpu(model.state_dict()), record, info)
+        save_checkpoint(file, _on_cpu(model.state_dict()), record, info)
     model.load_state_dict(best["weights"])
     model.cpu().eval()  # executed on the CPU (Mamba's fused step kernel) whatever it trained on
     log.info("trained %d epochs, best val %.5f at epoch %d", len(history), best["val_loss"], best["epoch"])
@@ -446,7 +451,8 @@ def _fit_members(tc: DictConfig, model_cfg: DictConfig, window_length: int | Non
     ensemble = SeedEnsemble([r.model for r in results]).eval() if len(results) > 1 else results[0].model
     horizon, (fit, val) = int(tc.horizon), fit_args["episodes"]
     plan = LossPlan.of(fit_args.get("objective"), horizon, fit)
-    val_loss = validation_loss(ensemble, make_batch(val, horizon, ensemble.chunk), plan)
+    val_loss = results[0].best_val_loss if len(results) == 1 else \
+        validation_loss(ensemble, make_batch(val, horizon, ensemble.chunk), plan)
     if tc.get("pick", "mean") == "mean":  # with pick=validation the run's checkpoint is the picked member's (the app's)
         info = {"train_key": key, "members": members, "best_val_loss": val_loss, "epochs": int(tc.epochs),
                 "complete": True}
