@@ -9,6 +9,7 @@ defaults:
   - data: default
   - collect: default
   - train: default
+  - pick: none
   - evaluate: default
   - robust: none
   - logger: csv

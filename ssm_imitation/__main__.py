@@ -30,7 +30,7 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from ssm_imitation.config import ConfigError, conf_dir, hydra_argv, register_resolvers
+from ssm_imitation.config import ConfigError, conf_dir, evaluation_record, hydra_argv, register_resolvers
 from ssm_imitation.config_schema import InvalidConfig, validate_config
 from ssm_imitation.errors import Terminated, interrupt_on_sigterm
 
@@ -216,7 +216,7 @@ def _stages(cfg: DictConfig, run_dir: Path, choices: dict, key: str, folder: Pat
                 for name in ("rmse", "rmse_pos_rad", "rmse_torque_nm"):
                     logger.log_scalar(f"offline/{name}", offline[name]["mean"], step=0)
     if "evaluate_online" in stages:
-        online_key = _key(key, OmegaConf.to_container(cfg.evaluate, resolve=True))
+        online_key = _key(key, evaluation_record(cfg.evaluate))
         if metrics.get("online", {}).get("key") == online_key:
             log.info("evaluate_online: cached in %s", run_dir)
         else:

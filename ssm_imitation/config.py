@@ -115,4 +115,13 @@ def resolved(cfg: DictConfig) -> dict:
     return OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
 
 
+def evaluation_record(evaluate_cfg: DictConfig) -> dict:
+    """`evaluate_cfg` as plain values for a cache key; `first_trial` 0 (the default) left out, so the
+    keys of the runs recorded before the option stay valid."""
+    record = OmegaConf.to_container(evaluate_cfg, resolve=True)
+    if record.get("first_trial") == 0:
+        del record["first_trial"]
+    return record
+
+
 register_resolvers()

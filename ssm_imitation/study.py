@@ -94,19 +94,21 @@ def block_jobs(blocks: Mapping, only: Sequence[str] | None = None, study: str | 
 # Table I workload's training times: a w20 Transformer computes one window per output).
 TRAIN_COST = (("transformer_w20", 4.0), ("replay", 0.05), ("transformer", 1.2), ("lstm", 1.0), ("mamba", 1.0))
 ONLINE_COST = 0.6  # the closed-loop stage, relative to a Mamba's training
+PICK_COST = 20.0  # pick=validation (conf/pick): up to 10 members, each with 11 candidates' 10 validation trials
 
 
 def expected_cost(overrides: Sequence[str]) -> float:
     """A job's expected cost, relative to one Mamba training, from its overrides alone (for the
     order of the jobs): the encoder's training cost (x `objective.rollout` passes, x
-    `objective.chunk` ** 0.25 for the wider head and targets) plus the closed-loop stage unless
-    `stages` leaves it out."""
+    `objective.chunk` ** 0.25 for the wider head and targets, x PICK_COST with `pick=validation`)
+    plus the closed-loop stage unless `stages` leaves it out."""
     text = " ".join(overrides)
     if "transformer" in text and "window=w20" in text:
         text += " transformer_w20"
     train = next((c for name, c in TRAIN_COST if name in text), 1.0)
     values = dict(o.lstrip("+").split("=", 1) for o in overrides if "=" in o)
     train *= float(values.get("objective.rollout", 1)) * float(values.get("objective.chunk", 1)) ** 0.25
+    train *= PICK_COST if values.get("pick") == "validation" else 1.0
     online = "stages" not in values or "evaluate_online" in values["stages"]
     return train + (ONLINE_COST if online else 0.0)
 

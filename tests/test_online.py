@@ -122,6 +122,22 @@ def test_validation_test_and_demonstration_seeds_are_disjoint():
         trial_seeds(0, "cup_placing", 1, "train")
 
 
+def test_first_trial_takes_the_split_s_later_trials_and_keeps_old_keys():
+    """evaluate.first_trial=k gives the stream's trials k, k + 1, ... (the seeds a longer run has
+    after its first k); its default 0 leaves the cache key of a run recorded before the option."""
+    from omegaconf import OmegaConf
+
+    from ssm_imitation.config import compose, evaluation_record
+
+    assert trial_seeds(0, "case_loading", 5, "validation", 10) == trial_seeds(0, "case_loading", 15, "validation")[10:]
+    with pytest.raises(ValueError, match="first_trial"):
+        trial_seeds(0, "case_loading", 5, "validation", -1)
+    ev = compose(["+model=mamba"]).evaluate
+    before = {k: v for k, v in OmegaConf.to_container(ev, resolve=True).items() if k != "first_trial"}
+    assert evaluation_record(ev) == before
+    assert evaluation_record(compose(["+model=mamba", "evaluate.first_trial=10"]).evaluate) == {**before, "first_trial": 10}
+
+
 def test_envelope_exit_names_the_first_step_and_channel_outside():
     from ssm_imitation.evaluate.envelope import Envelope, channel_names
 

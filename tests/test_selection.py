@@ -85,8 +85,29 @@ def test_the_selection_probes_exactly_the_runs_its_tables_read(tmp_path):
     assert len(rows) == 4 + 5 and all(line.count("1.50 / 1.50") == 1 for line in rows), rows
     candidates = [line for line in text[:text.index("## Each robustness measure alone")].splitlines()
                   if line.startswith("| `") and "1.50 / 1.50" in line]
-    assert len(candidates) == 4 + 1 + 5  # the grids' paper candidates, bi_act's, mamba_paper's objectives
-    assert sum("evaluate.stability_every=null" not in j.overrides for j in jobs) == (4 + 1 + 5 + 5) * 2
+    assert len(candidates) == 4 + 1 + 6 + 2  # the grids' paper candidates, bi_act's, mamba_paper's objectives, picks
+    assert sum("evaluate.stability_every=null" not in j.overrides for j in jobs) == (4 + 1 + 6 + 2 + 5) * 2
+
+
+def test_a_pick_competes_in_the_paper_mamba_choice_on_trials_after_its_own():
+    """The mamba_paper_pick block's candidates are mamba_paper's, told apart by `pick=validation`;
+    they are judged on the validation trials after the pick's, and the study runs them first."""
+    jobs = study_jobs(compose(["+experiment=select"]).study)
+    picks = [j for j in jobs if j.name.startswith("mamba_paper_pick-")]
+    assert len(picks) == 4 and all({"pick=validation", "evaluate.first_trial=10"} <= set(j.overrides) for j in picks)
+    assert [j.name for j in jobs[:4]] == [j.name for j in picks]  # the longest, first
+
+
+def test_the_pick_block_joins_the_paper_mamba_choice(tmp_path):
+    for block, extra, wins in (("mamba_paper", [], 0), ("mamba_paper_pick", ["pick=validation"], 3)):
+        for task in ("cup_placing", "case_loading"):
+            _run(tmp_path, f"{block}-task={task}-objective=motion_chunk",
+                 ["+model=mamba_paper", "scene=fixed", *extra, "objective=motion_chunk"], task, wins, 0.3)
+    chosen = choices(load_runs(tmp_path))
+    assert set(chosen) == {"mamba_paper"}
+    assert list(chosen["mamba_paper"]["candidates"]) == [("objective=motion_chunk", "pick=validation"),
+                                                         ("objective=motion_chunk",)]
+    assert "`objective=motion_chunk pick=validation` **(chosen)** | 3/10 | 3/10 |" in write_selection_report(tmp_path).read_text()
 
 
 def test_a_probe_on_a_value_the_block_does_not_sweep_is_refused():

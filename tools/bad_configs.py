@@ -93,6 +93,9 @@ BAD_PAIRS: list[tuple[tuple[str, ...], str]] = [
     (("train.pick=validation", "train.pick_every=500"), "train.pick_every"),
     (("train.pick_target=5",), "train.pick_target"),
     (("train.members=2", "train.pick=validation", "train.pick_target=11"), "train.pick_target"),
+    (("evaluate.first_trial=-1",), "evaluate.first_trial"),
+    # a rule between groups
+    (("pick=validation", "evaluate.split=validation"), "evaluate.first_trial"),
 ]
 
 

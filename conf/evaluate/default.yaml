@@ -1,6 +1,8 @@
 # Closed-loop evaluation.
 trials: 20
 split: test            # trial seeds: "test" (the reported trials) or "validation" (disjoint seeds, for choosing a configuration)
+first_trial: 0         # the split's trials first_trial .. first_trial + trials - 1 (a run that picks by validation trials
+                       #   is judged on validation trials after the pick's: first_trial >= train.pick_trials)
 control_period: null   # model period at execution (s); null = the task's
 lpf_tau: null          # first-order low-pass time constant on the policy output (s); null = off
 # --- on-line (closed loop), owned by evaluate/online.py

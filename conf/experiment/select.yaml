@@ -6,14 +6,17 @@
 # tasks; each candidate is judged by closed-loop success on 10 *validation* trials (seeds disjoint
 # from the test trials and the demonstrations) on the default scene. Two more blocks:
 # - mamba_paper: the paper's Mamba, its architecture fixed, over the objectives (absolute, motion,
-#   motion_chunk, motion_loop, motion_chunk_refit) on the paper's fixed scene (scene=fixed), where the
-#   paper's figures stand: its choice becomes +model=mamba_paper's default objective;
+#   motion_chunk, motion_loop, motion_chunk_refit, motion_chunk_refit_arm) on the paper's fixed scene
+#   (scene=fixed), where the paper's figures stand, and (block mamba_paper_pick, in the same choice)
+#   the pick by validation trials (pick=validation, conf/pick) over the chunked objectives, judged on
+#   the validation trials after the pick's own (evaluate.first_trial=10): its choice becomes
+#   +model=mamba_paper's default objective;
 # - bi_act: the whole-episode Transformer with absolute chunked targets and ensembling (Bi-ACT's
 #   policy, proprioceptive), over width, dropout and the chunk (10, 20 periods).
 # The last block measures each robustness measure alone on Mamba at the paper's configuration
 # and objective (its effect). The effect table reads the loop gains of that block and of each
 # grid's runs at the paper's width, dropout and objective (`probe`); the other runs skip the
-# probes. 100 runs (study.only=[mamba,mamba_effect] runs those blocks alone):
+# probes. 106 runs (study.only=[mamba,mamba_effect] runs those blocks alone):
 #   python -m ssm_imitation +experiment=select hydra/launcher=local_parallel    (or =slurm)
 #   python -m ssm_imitation.report multirun/select     (the choice per encoder and task)
 # Running it again resumes it: finished runs are not redone.
@@ -57,7 +60,10 @@ study:
       probe: {model.d_model: [32], model.dropout: [0.25], objective.chunk: [20]}
     mamba_paper:
       base: [+model=mamba_paper, window=w20, scene=fixed]
-      sweep: {task: [cup_placing, case_loading], objective: [absolute, motion, motion_chunk, motion_loop, motion_chunk_refit]}
+      sweep: {task: [cup_placing, case_loading], objective: [absolute, motion, motion_chunk, motion_loop, motion_chunk_refit, motion_chunk_refit_arm]}
+    mamba_paper_pick:
+      base: [+model=mamba_paper, window=w20, scene=fixed, pick=validation, evaluate.first_trial=10]
+      sweep: {task: [cup_placing, case_loading], objective: [motion_chunk, motion_chunk_refit_arm]}
     mamba_effect:
       base: [+model=mamba_paper, window=w20, objective=absolute]
       sweep: {task: [cup_placing, case_loading], robust: [noise, bound, dropout, dart, feedback]}

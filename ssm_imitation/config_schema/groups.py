@@ -292,6 +292,7 @@ class Objective(Group):
 class Evaluate(Group):
     trials: Size(MAX_TRIALS)
     split: Literal["test", "validation"]  # trial seed stream
+    first_trial: UpTo(MAX_TRIALS) = 0  # the split's first trial (its seed's index in the stream)
     control_period: Period | None  # s; null = the task's
     lpf_tau: Seconds(MAX_WAIT_S) | None  # s; null = off
     batch: Size(MAX_PROCESSES)
@@ -576,6 +577,15 @@ def _pick_needs_candidates(c: dict, choices: dict):
             yield Problem("train.pick_target", t["pick_target"], "must be null unless train.pick=validation")
         elif t["pick_target"] > t["pick_trials"]:
             yield Problem("train.pick_target", t["pick_target"], f"must be at most train.pick_trials ({t['pick_trials']})")
+
+
+@rule("train", "evaluate")
+def _pick_judged_on_fresh_trials(c: dict, choices: dict):
+    t, ev = c["train"], c["evaluate"]
+    if t["pick"] == "validation" and ev["split"] == "validation" and ev["first_trial"] < t["pick_trials"]:
+        yield Problem("evaluate.first_trial", ev["first_trial"],
+                      f"must be at least train.pick_trials ({t['pick_trials']}) with train.pick=validation and "
+                      "evaluate.split=validation: the pick's own validation trials would judge it")
 
 
 @rule("evaluate")

@@ -60,16 +60,19 @@ JOINT_LIMIT_MARGIN = 0.01  # rad: a follower angle this close to its range count
 SPLITS = ("test", "validation")  # trial seed streams: the reported trials, and those a selection may look at
 
 
-def trial_seeds(seed: int, task_name: str, n: int, split: str = "test") -> list[int]:
-    """The seeds of `n` closed-loop trials of `split`: "test" (stream "evaluate_online", the
-    reported trials) or "validation" (stream "evaluate_online/validation", for choosing a
-    configuration); both distinct from the collection's seeds and from each other."""
+def trial_seeds(seed: int, task_name: str, n: int, split: str = "test", first: int = 0) -> list[int]:
+    """The seeds of `n` closed-loop trials of `split`, the stream's trials `first` .. `first` + n - 1:
+    "test" (stream "evaluate_online", the reported trials) or "validation" (stream
+    "evaluate_online/validation", for choosing a configuration); both distinct from the
+    collection's seeds and from each other."""
     if int(n) < 1:
         raise ValueError(f"evaluate.trials must be >= 1, got {n}")
+    if int(first) < 0:
+        raise ValueError(f"evaluate.first_trial must be >= 0, got {first}")
     if split not in SPLITS:
         raise ValueError(f"evaluate.split must be one of {SPLITS}, got {split!r}")
     stream = "evaluate_online" if split == "test" else "evaluate_online/validation"
-    return [derive_seed(int(seed), stream, str(task_name), i) for i in range(int(n))]
+    return [derive_seed(int(seed), stream, str(task_name), i) for i in range(int(first), int(first) + int(n))]
 
 
 def model_label(model: str, window: str, speed: float = 1.0, lpf_tau_s: float | None = None) -> str:
@@ -350,7 +353,7 @@ def evaluate_online(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cf
     period = execution_period(task_cfg.control_period, ev.control_period)
     speed = float(task_cfg.control_period) / period
     cutoff = float(ev.hf_cutoff_hz) * speed  # the motion runs `speed` times faster
-    seeds = trial_seeds(seed, task_cfg.name, ev.trials, str(ev.split))
+    seeds = trial_seeds(seed, task_cfg.name, ev.trials, str(ev.split), int(ev.get("first_trial", 0)))
     _check_seeds_disjoint(seeds, demos)
     demos_pos, updown, baseline = _demo_references(task_cfg, demos, float(ev.hf_cutoff_hz))
     batch = min(int(ev.batch), len(seeds))
@@ -407,7 +410,8 @@ def evaluate_online(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cf
     model_share = policy.seconds / run_s
     stability = _stability(policy, encoder, demos, obs_signals, ev.stability_every)
     records = [trial_record(t, period, cutoff, demos_pos, updown, n_cycles, envelope) for t in trials]
-    summary = {"task": str(task_cfg.name), "label": label, "split": str(ev.split), "control_period": period,
+    summary = {"task": str(task_cfg.name), "label": label, "split": str(ev.split),
+               "first_trial": int(ev.get("first_trial", 0)), "control_period": period,
                "lpf_tau": ev.lpf_tau, "reference": str(bilateral_cfg.policy_reference), **summarize(records, cutoff),
                **baseline, "trial_wall_s": run_s / len(trials), "model_share": model_share, "stability": stability,
                "link": link}

@@ -24,6 +24,7 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from ssm_imitation.config import evaluation_record
 from ssm_imitation.evaluate.online import evaluate_online
 from ssm_imitation.files import atomic_write_json
 from ssm_imitation.models.ensemble import member_key
@@ -81,10 +82,10 @@ def validation_successes(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilater
     """The successes of each of `cands` in `trials` validation trials of `evaluate_cfg`'s execution
     (its period and low-pass; in process, no video, no loop-gain probes), cached by `key` (the
     run's train key) in each candidate's folder."""
-    cfg = OmegaConf.merge(evaluate_cfg, {"split": "validation", "trials": int(trials), "video": False,
+    cfg = OmegaConf.merge(evaluate_cfg, {"split": "validation", "first_trial": 0, "trials": int(trials), "video": False,
                                          "stability_every": None, "link": "inprocess", "link_address": None,
                                          "link_key_file": None})
-    pick_key = hashlib.sha256(json.dumps([key, OmegaConf.to_container(cfg, resolve=True)],
+    pick_key = hashlib.sha256(json.dumps([key, evaluation_record(cfg)],
                                          sort_keys=True).encode()).hexdigest()[:16]
     counts = []
     for c in cands:

@@ -22,8 +22,9 @@ from ssm_imitation.report.study_runs import StudyRun, load_runs
 ENCODERS = ("mamba", "lstm", "transformer_full", "transformer_w20", "bi_act", "mamba_paper")
 WIDTH = {"mamba": "model.d_model", "lstm": "model.hidden", "transformer_full": "model.d_model",
          "transformer_w20": "model.d_model", "bi_act": "model.d_model", "mamba_paper": "model.d_model"}
+BLOCK_ENCODER = {"mamba_paper_pick": "mamba_paper"}  # blocks whose candidates compete in another block's choice
 TASKS = ("cup_placing", "case_loading")
-SWEPT = ("model.dropout", "objective", "objective.chunk", "robust")  # what a grid varies besides the width
+SWEPT = ("model.dropout", "objective", "objective.chunk", "robust", "pick")  # what a grid varies besides the width
 PAPER_GRIDS = ENCODERS[:4]  # the grids whose run at the paper's width, dropout and objective is the effect table's "none"
 
 
@@ -54,7 +55,7 @@ def choices(runs: list[StudyRun]) -> dict[str, dict]:
     for enc in ENCODERS:
         table: dict[tuple, dict] = defaultdict(dict)
         for r in runs:
-            if r.block == enc and r.metrics.get("online", {}).get("split") == "validation":
+            if BLOCK_ENCODER.get(r.block, r.block) == enc and r.metrics.get("online", {}).get("split") == "validation":
                 table[_candidate(r, enc)][r.task] = r
         if not table:
             continue
@@ -81,7 +82,9 @@ def write_selection_report(sweep_dir: str | Path, out: str | Path | None = None)
              f"Built by `python -m ssm_imitation.report {sweep_dir.name}` from {len(runs)} finished runs. Candidates "
              "are judged by closed-loop success on validation trials (seeds of their own, disjoint from the test "
              "trials and the demonstrations); ties go to the trials that got further (the mean furthest phase), "
-             "then to the lower best validation loss. The choice is the first row.", ""]
+             "then to the lower best validation loss. A candidate that picks its weights by validation trials "
+             "(`pick=validation`) is judged on the validation trials after the pick's own (`evaluate.first_trial`). "
+             "The choice is the first row.", ""]
     chosen = choices(runs)
     for enc, c in chosen.items():
         scenes = sorted({(r.config.get("scene") or {}).get("name", "varied") for by in c["candidates"].values()
