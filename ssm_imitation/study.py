@@ -95,6 +95,8 @@ def block_jobs(blocks: Mapping, only: Sequence[str] | None = None, study: str | 
 TRAIN_COST = (("transformer_w20", 4.0), ("replay", 0.05), ("transformer", 1.2), ("lstm", 1.0), ("mamba", 1.0))
 ONLINE_COST = 0.6  # the closed-loop stage, relative to a Mamba's training
 PICK_COST = 20.0  # pick=validation (conf/pick): up to 10 members, each with 11 candidates' 10 validation trials
+# The overrides whose config picks by default (conf/model/mamba_paper.yaml: pick=validation), unless `pick=none`.
+PICKING = ("+model=mamba_paper", "+experiment/table2_row=mamba_w20", "+experiment/table2_row=mamba_w20_4x")
 
 
 def expected_cost(overrides: Sequence[str]) -> float:
@@ -108,7 +110,8 @@ def expected_cost(overrides: Sequence[str]) -> float:
     train = next((c for name, c in TRAIN_COST if name in text), 1.0)
     values = dict(o.lstrip("+").split("=", 1) for o in overrides if "=" in o)
     train *= float(values.get("objective.rollout", 1)) * float(values.get("objective.chunk", 1)) ** 0.25
-    train *= PICK_COST if values.get("pick") == "validation" else 1.0
+    picks = values.get("pick", "validation" if any(o in PICKING for o in overrides) else "none") == "validation"
+    train *= PICK_COST if picks else 1.0
     online = "stages" not in values or "evaluate_online" in values["stages"]
     return train + (ONLINE_COST if online else 0.0)
 

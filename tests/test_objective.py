@@ -261,7 +261,7 @@ def _prefix(model, layer) -> str:
 def test_a_refit_run_keeps_its_refit_when_run_again(preset, tmp_path):
     from ssm_imitation import load_policy
 
-    cfg = compose(["+model=mamba_paper", f"data.root={tmp_path / 'demos'}", "collect.n_demos=8", "collect.n_train=6",
+    cfg = compose(["+model=mamba_paper", "pick=none", f"data.root={tmp_path / 'demos'}", "collect.n_demos=8", "collect.n_train=6",
                    "train.epochs=2", f"objective={preset}", "objective.chunk=3"])
     demos = _synthetic(cfg)
     run = tmp_path / "run"

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from ssm_imitation.config import compose
+from ssm_imitation.config import compose, conf_dir
 from ssm_imitation.report.selection import choices, write_selection_report
 from ssm_imitation.report.study_runs import load_runs
 from ssm_imitation.study import study_jobs
@@ -85,8 +85,8 @@ def test_the_selection_probes_exactly_the_runs_its_tables_read(tmp_path):
     assert len(rows) == 4 + 5 and all(line.count("1.50 / 1.50") == 1 for line in rows), rows
     candidates = [line for line in text[:text.index("## Each robustness measure alone")].splitlines()
                   if line.startswith("| `") and "1.50 / 1.50" in line]
-    assert len(candidates) == 4 + 1 + 6 + 2  # the grids' paper candidates, bi_act's, mamba_paper's objectives, picks
-    assert sum("evaluate.stability_every=null" not in j.overrides for j in jobs) == (4 + 1 + 6 + 2 + 5) * 2
+    assert len(candidates) == 4 + 1 + 6 + 1  # the grids' paper candidates, bi_act's, mamba_paper's objectives, the pick
+    assert sum("evaluate.stability_every=null" not in j.overrides for j in jobs) == (4 + 1 + 5) * 2 + (6 + 1) * 2 * 3
 
 
 def test_a_pick_competes_in_the_paper_mamba_choice_on_trials_after_its_own():
@@ -94,20 +94,38 @@ def test_a_pick_competes_in_the_paper_mamba_choice_on_trials_after_its_own():
     they are judged on the validation trials after the pick's, and the study runs them first."""
     jobs = study_jobs(compose(["+experiment=select"]).study)
     picks = [j for j in jobs if j.name.startswith("mamba_paper_pick-")]
-    assert len(picks) == 4 and all({"pick=validation", "evaluate.first_trial=10"} <= set(j.overrides) for j in picks)
-    assert [j.name for j in jobs[:4]] == [j.name for j in picks]  # the longest, first
+    assert len(picks) == 6 and all({"pick=validation", "evaluate.first_trial=10"} <= set(j.overrides) for j in picks)
+    assert [j.name for j in jobs[:6]] == [j.name for j in picks]  # the longest, first
 
 
-def test_the_pick_block_joins_the_paper_mamba_choice(tmp_path):
-    for block, extra, wins in (("mamba_paper", [], 0), ("mamba_paper_pick", ["pick=validation"], 3)):
+@pytest.mark.parametrize("row", sorted(p.stem for p in (conf_dir() / "experiment" / "table2_row").glob("*.yaml")))
+def test_the_expected_cost_knows_which_table2_rows_pick(row):
+    """study.PICKING lists the configs that pick by default: each Table II row's cost says it
+    picks exactly when its composed config does."""
+    from ssm_imitation.study import PICK_COST, expected_cost
+
+    picks = compose([f"+experiment/table2_row={row}"]).train.pick == "validation"
+    one = [f"+experiment/table2_row={row}", "stages=[train]"]
+    assert (expected_cost(one) == PICK_COST * expected_cost([*one, "pick=none"])) == picks
+
+
+def test_the_pick_block_joins_the_paper_mamba_choice_summed_over_training_seeds(tmp_path):
+    """A candidate's count is summed over the block's training seeds: one lucky seed (10 of 10)
+    loses to three seeds of 4."""
+    for block, extra, wins in (("mamba_paper", [], (10, 0, 0)), ("mamba_paper_pick", ["pick=validation"], (4, 4, 4))):
         for task in ("cup_placing", "case_loading"):
-            _run(tmp_path, f"{block}-task={task}-objective=motion_chunk",
-                 ["+model=mamba_paper", "scene=fixed", *extra, "objective=motion_chunk"], task, wins, 0.3)
+            for seed, k in enumerate(wins):
+                _run(tmp_path, f"{block}-task={task}-objective=motion_chunk-seed={seed}",
+                     ["+model=mamba_paper", "scene=fixed", *extra, "objective=motion_chunk", f"train.seed={seed}"],
+                     task, k, 0.3)
     chosen = choices(load_runs(tmp_path))
-    assert set(chosen) == {"mamba_paper"}
+    assert set(chosen) == {"mamba_paper"} and chosen["mamba_paper"]["complete"]
     assert list(chosen["mamba_paper"]["candidates"]) == [("objective=motion_chunk", "pick=validation"),
                                                          ("objective=motion_chunk",)]
-    assert "`objective=motion_chunk pick=validation` **(chosen)** | 3/10 | 3/10 |" in write_selection_report(tmp_path).read_text()
+    text = write_selection_report(tmp_path).read_text()
+    assert "`objective=motion_chunk pick=validation` **(chosen)** | 12/30 | 12/30 |" in text
+    assert "`objective=motion_chunk` | 10/30 | 10/30 |" in text
+    assert "Validation trials on the varied scene, at training seeds 0, 1, 2 (each cell summed over them)." in text
 
 
 def test_a_probe_on_a_value_the_block_does_not_sweep_is_refused():

@@ -61,18 +61,18 @@ study:
         task: ${sweep_scale.tasks}
         train.seed: ${sweep_scale.seeds}
     fixed_a:
-      base: [+model=mamba_paper, window=w20, task=cup_placing, "stages=[collect,train,evaluate_offline,report]",
+      base: [+model=mamba_paper, window=w20, pick=none, task=cup_placing, "stages=[collect,train,evaluate_offline,report]",
              figures=true]  # the report shows their state responses
       sweep:
         a_init: [fixed_0.1, fixed_0.5, fixed_2.5, fixed_12.5, learned]
         train.seed: ${sweep_scale.seeds}
     state_dim:
-      base: [+model=mamba_paper, window=w20, task=cup_placing, "stages=[collect,train,evaluate_offline,report]"]
+      base: [+model=mamba_paper, window=w20, pick=none, task=cup_placing, "stages=[collect,train,evaluate_offline,report]"]
       sweep:
         model.d_state: [1, 2, 4, 8, 16]
         train.seed: ${sweep_scale.seeds}
     gmlp:
-      base: [+model=mamba_paper, window=w20, task=cup_placing, "collect.n_train=${sweep_scale.gmlp_n_train}", "stages=[collect,train,evaluate_offline,report]"]
+      base: [+model=mamba_paper, window=w20, pick=none, task=cup_placing, "collect.n_train=${sweep_scale.gmlp_n_train}", "stages=[collect,train,evaluate_offline,report]"]
       sweep:
         model.gmlp: [false, true]
         model.d_state: [2, 4, 6, 8]

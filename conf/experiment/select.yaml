@@ -8,15 +8,15 @@
 # - mamba_paper: the paper's Mamba, its architecture fixed, over the objectives (absolute, motion,
 #   motion_chunk, motion_loop, motion_chunk_refit, motion_chunk_refit_arm) on the paper's fixed scene
 #   (scene=fixed), where the paper's figures stand, and (block mamba_paper_pick, in the same choice)
-#   the pick by validation trials (pick=validation, conf/pick) over the chunked objectives, judged on
-#   the validation trials after the pick's own (evaluate.first_trial=10): its choice becomes
-#   +model=mamba_paper's default objective;
+#   the pick by validation trials (pick=validation, conf/pick) with the arm refit, judged on the
+#   validation trials after the pick's own (evaluate.first_trial=10); both at the three training
+#   seeds the goal names (successes summed over them): its choice becomes +model=mamba_paper's default;
 # - bi_act: the whole-episode Transformer with absolute chunked targets and ensembling (Bi-ACT's
 #   policy, proprioceptive), over width, dropout and the chunk (10, 20 periods).
 # The last block measures each robustness measure alone on Mamba at the paper's configuration
 # and objective (its effect). The effect table reads the loop gains of that block and of each
 # grid's runs at the paper's width, dropout and objective (`probe`); the other runs skip the
-# probes. 106 runs (study.only=[mamba,mamba_effect] runs those blocks alone):
+# probes. 132 runs (study.only=[mamba,mamba_effect] runs those blocks alone):
 #   python -m ssm_imitation +experiment=select hydra/launcher=local_parallel    (or =slurm)
 #   python -m ssm_imitation.report multirun/select     (the choice per encoder and task)
 # Running it again resumes it: finished runs are not redone.
@@ -39,7 +39,7 @@ study:
   jobs: ${ssm.study_jobs:${study.blocks},${study.only}}
   blocks:
     mamba:
-      base: [+model=mamba_paper, window=w20]
+      base: [+model=mamba_paper, window=w20, pick=none]
       sweep: {task: [cup_placing, case_loading], model.d_model: [16, 32], model.dropout: [0.0, 0.25], objective: [absolute, motion_chunk]}
       probe: {model.d_model: [16], model.dropout: [0.25], objective: [absolute]}
     lstm:
@@ -59,11 +59,11 @@ study:
       sweep: {task: [cup_placing, case_loading], model.d_model: [32, 64], model.dropout: [0.0, 0.25], objective.chunk: [10, 20]}
       probe: {model.d_model: [32], model.dropout: [0.25], objective.chunk: [20]}
     mamba_paper:
-      base: [+model=mamba_paper, window=w20, scene=fixed]
-      sweep: {task: [cup_placing, case_loading], objective: [absolute, motion, motion_chunk, motion_loop, motion_chunk_refit, motion_chunk_refit_arm]}
+      base: [+model=mamba_paper, window=w20, scene=fixed, pick=none]
+      sweep: {task: [cup_placing, case_loading], objective: [absolute, motion, motion_chunk, motion_loop, motion_chunk_refit, motion_chunk_refit_arm], train.seed: [0, 1, 2]}
     mamba_paper_pick:
       base: [+model=mamba_paper, window=w20, scene=fixed, pick=validation, evaluate.first_trial=10]
-      sweep: {task: [cup_placing, case_loading], objective: [motion_chunk, motion_chunk_refit_arm]}
+      sweep: {task: [cup_placing, case_loading], objective: [motion_chunk_refit_arm], train.seed: [0, 1, 2]}
     mamba_effect:
-      base: [+model=mamba_paper, window=w20, objective=absolute]
+      base: [+model=mamba_paper, window=w20, objective=absolute, pick=none]
       sweep: {task: [cup_placing, case_loading], robust: [noise, bound, dropout, dart, feedback]}

@@ -1,9 +1,13 @@
 # Mamba motion encoder, the paper's configuration (section III): linear 16 -> d_model, n_blocks Mamba blocks,
 # 3 output linear layers, dropout 0.25 between them; selective SSM with a low-dimensional state.
-# Its training target is the one the selection chose (motion targets over 20-period chunks,
-# docs/findings.md); objective=absolute is the paper's literal target (Table II's mamba_w20_absolute).
+# Its training target and the choice of its weights are the selection's (the mamba_paper blocks of
+# +experiment=select, docs/findings.md): motion targets over 20-period chunks with the arm's rows of
+# the head refit, and the pick by validation trials (conf/pick/validation.yaml: up to ten encoders,
+# the one executed chosen on validation trials). objective=absolute pick=none is the paper's literal
+# target and training (Table II's mamba_w20_absolute); pick=none trains one encoder.
 defaults:
-  - override /objective@_global_.objective: motion_chunk  # objective=absolute: the paper's literal target
+  - override /objective@_global_.objective: motion_chunk_refit_arm
+  - override /pick@_global_.pick: validation
 _target_: ssm_imitation.models.Mamba
 obs_dim: 16        # model input values (follower pos rad, torque N*m)
 act_dim: 16        # model output values (leader pos rad, torque N*m)

@@ -1,4 +1,4 @@
-# @package train
+# @package _global_
 # How a run's executed weights are chosen (the train.members / pick keys, conf/train/default.yaml).
 # This preset: the pick by validation trials (evaluate/pick.py, docs/encoders.md). The members
 # are trained one by one (training seeds 10s .. 10s + 9 at train.seed=s); each member's
@@ -6,7 +6,8 @@
 # validation stream's first 10 trials; training stops at the first member with a candidate that
 # succeeds in 9 of them, and the candidate with the most successes is executed. A run judged on
 # validation trials takes the ones after these (evaluate.first_trial=10).
-members: 10
-pick: validation
-pick_every: 20
-pick_target: 9
+train:
+  members: 10
+  pick: validation
+  pick_every: 20
+  pick_target: 9

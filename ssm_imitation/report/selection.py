@@ -3,7 +3,7 @@ and the effect of each robustness measure alone.
 
 `write_selection_report(sweep_dir)` reads a `+experiment=select` sweep folder and writes
 `report/selection.md`. The choice per encoder: the candidate with the most validation successes
-over both tasks; a tie goes to the one whose validation trials got further in the task (the mean
+over both tasks (and over the training seeds, where its block sweeps `train.seed`); a tie goes to the one whose validation trials got further in the task (the mean
 index of the furthest phase reached, `evaluate.online.phase_tally`), then to the lower mean best
 validation loss (demonstrations held out of training; comparable only within one objective). No
 test trial is read.
@@ -29,9 +29,11 @@ PAPER_GRIDS = ENCODERS[:4]  # the grids whose run at the paper's width, dropout 
 
 
 def _candidate(r: StudyRun, encoder: str) -> tuple[str, ...]:
-    """The candidate's own overrides (what the grid varies), without the task."""
+    """The candidate's own overrides (what the grid varies), without the task; `pick=none` (a
+    block's way of saying it does not pick) left out."""
     keys = (WIDTH[encoder], *SWEPT)
-    return tuple(f"{k}={r.override(k)}" for k in keys if r.override(k) is not None)
+    given = (f"{k}={r.override(k)}" for k in keys if r.override(k) is not None)
+    return tuple(o for o in given if o != "pick=none")
 
 
 PROGRESS = ("none", "reached", "grasped", "lifted", "carried", "placed", "released")  # furthest phase, in order
@@ -44,30 +46,35 @@ def _progress(r: StudyRun) -> float:
     return sum(PROGRESS.index(p) * k for p, k in tally.items() if p in PROGRESS) / n if n else 0.0
 
 
-def _success(r: StudyRun) -> tuple[int, int]:
-    o = r.metrics.get("online") or {}
-    return int(o.get("successes") or 0), int(o.get("trials") or 0)
+def _success(runs: list[StudyRun]) -> tuple[int, int]:
+    """Successes and trials, summed over `runs` (one per training seed the block sweeps)."""
+    o = [r.metrics.get("online") or {} for r in runs]
+    return sum(int(x.get("successes") or 0) for x in o), sum(int(x.get("trials") or 0) for x in o)
 
 
 def choices(runs: list[StudyRun]) -> dict[str, dict]:
-    """Per encoder: its candidates' validation results and the chosen one (see the module docstring)."""
+    """Per encoder: its candidates' validation results (per task, the runs of every training seed
+    the block sweeps) and the chosen one (see the module docstring)."""
     out = {}
     for enc in ENCODERS:
-        table: dict[tuple, dict] = defaultdict(dict)
+        table: dict[tuple, dict] = defaultdict(lambda: defaultdict(list))
         for r in runs:
             if BLOCK_ENCODER.get(r.block, r.block) == enc and r.metrics.get("online", {}).get("split") == "validation":
-                table[_candidate(r, enc)][r.task] = r
+                table[_candidate(r, enc)][r.task].append(r)
         if not table:
             continue
 
         def score(cand):
-            wins = sum(_success(table[cand][t])[0] for t in TASKS if t in table[cand])
-            loss = float(np.mean([table[cand][t].metrics["train"]["best_val_loss"] for t in table[cand]]))
-            return -wins, -float(np.mean([_progress(table[cand][t]) for t in table[cand]])), loss
+            by_task = table[cand]
+            wins = sum(_success(by_task[t])[0] for t in TASKS if t in by_task)
+            every = [r for rs in by_task.values() for r in rs]
+            loss = float(np.mean([r.metrics["train"]["best_val_loss"] for r in every]))
+            return -wins, -float(np.mean([_progress(r) for r in every])), loss
 
         ranked = sorted(table, key=score)
-        out[enc] = {"candidates": {c: table[c] for c in ranked}, "chosen": ranked[0],
-                    "complete": all(len(table[c]) == len(TASKS) for c in table)}
+        seeds = {len(rs) for c in table for rs in table[c].values()}
+        out[enc] = {"candidates": {c: dict(table[c]) for c in ranked}, "chosen": ranked[0],
+                    "complete": all(len(table[c]) == len(TASKS) for c in table) and len(seeds) == 1}
     return out
 
 
@@ -88,16 +95,20 @@ def write_selection_report(sweep_dir: str | Path, out: str | Path | None = None)
     chosen = choices(runs)
     for enc, c in chosen.items():
         scenes = sorted({(r.config.get("scene") or {}).get("name", "varied") for by in c["candidates"].values()
-                         for r in by.values()})
-        lines += [f"## {enc}", "", f"Validation trials on the {' and '.join(scenes)} scene.", "",
+                         for rs in by.values() for r in rs})
+        seeds = sorted({r.override("train.seed") for by in c["candidates"].values() for rs in by.values() for r in rs}
+                       - {None})
+        per_seed = f", at training seeds {', '.join(seeds)} (each cell summed over them)" if len(seeds) > 1 else ""
+        lines += [f"## {enc}", "", f"Validation trials on the {' and '.join(scenes)} scene{per_seed}.", "",
                   "| candidate | " + " | ".join(f"{t} (validation)" for t in TASKS)
                   + " | furthest phase (mean, 0-6) | best validation loss (mean) | spectral radius (cup / case) "
                   "| angle gain (cup / case) |", "|---|" + "---|" * len(TASKS) + "---|---|---|---|"]
         for cand, by_task in c["candidates"].items():
+            every = [r for rs in by_task.values() for r in rs]
             cells = [f"{_success(by_task[t])[0]}/{_success(by_task[t])[1]}" if t in by_task else "–" for t in TASKS]
-            loss = np.mean([r.metrics["train"]["best_val_loss"] for r in by_task.values()])
-            progress = np.mean([_progress(r) for r in by_task.values()])
-            loop = [" / ".join(_loop_cell(by_task.get(t), m) for t in TASKS) for m in ("radius", "angle")]
+            loss = np.mean([r.metrics["train"]["best_val_loss"] for r in every])
+            progress = np.mean([_progress(r) for r in every])
+            loop = [" / ".join(_loop_cell(by_task.get(t, []), m) for t in TASKS) for m in ("radius", "angle")]
             mark = " **(chosen)**" if cand == c["chosen"] else ""
             lines.append(f"| `{' '.join(cand)}`{mark} | " + " | ".join(cells) + f" | {progress:.2f} | {loss:.4f} | "
                          + " | ".join(loop) + " |")
@@ -123,7 +134,7 @@ def write_selection_report(sweep_dir: str | Path, out: str | Path | None = None)
                 by_task = table.get((enc, measure))
                 if not by_task:
                     continue
-                cells = [f"{_success(by_task[t])[0]}/{_success(by_task[t])[1]}" if t in by_task else "–" for t in TASKS]
+                cells = [f"{_success([by_task[t]])[0]}/{_success([by_task[t]])[1]}" if t in by_task else "–" for t in TASKS]
                 loop = [" / ".join(f"{by_task[t].loop()[m]:.2f}" if t in by_task else "–" for t in TASKS)
                         for m in ("radius", "angle")]
                 lines.append(f"| {enc} | {measure} | " + " | ".join(cells + loop) + " |")
@@ -132,10 +143,11 @@ def write_selection_report(sweep_dir: str | Path, out: str | Path | None = None)
     return atomic_write_text(out / "selection.md", "\n".join(lines) + "\n")
 
 
-def _loop_cell(r: StudyRun | None, measure: str) -> str:
-    """A run's loop measure ("radius", "angle") to two decimals; "–" where it was not probed."""
-    v = float("nan") if r is None else r.loop()[measure]
-    return "–" if np.isnan(v) else f"{v:.2f}"
+def _loop_cell(runs: list[StudyRun], measure: str) -> str:
+    """The runs' loop measure ("radius", "angle"), the median over their training seeds, to two
+    decimals; "–" where none was probed."""
+    v = [x for x in (r.loop()[measure] for r in runs) if not np.isnan(x)]
+    return f"{float(np.median(v)):.2f}" if v else "–"
 
 
 def _x1_widths(runs: list[StudyRun]) -> dict[str, str]:

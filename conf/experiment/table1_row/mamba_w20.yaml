@@ -3,3 +3,4 @@
 defaults:
   - /model: mamba_paper
   - override /window: w20
+  - override /pick: none  # Table I is offline: one encoder, the paper's training

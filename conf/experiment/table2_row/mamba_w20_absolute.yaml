@@ -4,3 +4,4 @@ defaults:
   - /model: mamba_paper
   - override /window: w20
   - override /objective: absolute
+  - override /pick: none
