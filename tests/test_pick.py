@@ -60,10 +60,13 @@ def test_pick_needs_candidates_and_keeps_the_train_key_of_the_runs_before():
 def test_the_pick_preset_sets_the_keys_and_is_judged_on_fresh_validation_trials():
     """pick=validation is the train keys spelled out; pick=none changes no train key; validation
     trials that judge a picking run must come after the pick's own."""
-    preset = compose(["+model=mamba_paper", "pick=validation"])
-    assert train_key(preset) == train_key(compose(["+model=mamba_paper", "train.members=10", "train.pick=validation",
+    preset = compose(["+model=mamba", "pick=validation"])
+    assert train_key(preset) == train_key(compose(["+model=mamba", "train.members=10", "train.pick=validation",
                                                    "train.pick_every=20", "train.pick_target=9"]))
-    assert train_key(compose(["+model=mamba_paper", "pick=none"])) == train_key(compose(["+model=mamba_paper"]))
+    assert train_key(compose(["+model=mamba", "pick=none"])) == train_key(compose(["+model=mamba"]))
+    # the paper's Mamba picks by default (its selection block's choice); pick=none is one encoder
+    assert train_key(compose(["+model=mamba_paper"])) == train_key(compose(["+model=mamba_paper", "pick=validation"]))
+    assert compose(["+model=mamba_paper", "pick=none"]).train.members == 1
     with pytest.raises(InvalidConfig, match=r"evaluate.first_trial=9: must be at least train.pick_trials \(10\)"):
         validate_config(compose(["+model=mamba_paper", "pick=validation", "evaluate.split=validation",
                                  "evaluate.first_trial=9"]), {"model": "mamba_paper"})
