@@ -254,10 +254,13 @@ def _enough(cfg: DictConfig, run_dir: Path, key: str, demos):
     that many validation successes (their trials run now, and the pick reads their counts back)."""
     from ssm_imitation.evaluate.pick import member_candidates, validation_successes
 
+    best = [-1]  # the most successes of the members so far: the race's bar for the next ones
+
     def enough(i: int, result) -> bool:
         cands = member_candidates(run_dir, i, result.model, result.summary(), cfg.train.pick_every,
                                   int(cfg.train.epochs))
-        return max(validation_successes(cands=cands, **_pick_args(cfg, key, demos))) >= int(cfg.train.pick_target)
+        best[0] = max(best[0], *validation_successes(cands=cands, best=best[0], **_pick_args(cfg, key, demos)))
+        return best[0] >= int(cfg.train.pick_target)
 
     return enough
 
@@ -268,7 +271,7 @@ def _pick(cfg: DictConfig, run_dir: Path, key: str, result, demos, metrics: dict
     becomes the run's checkpoint and policy; metrics.json's train.pick says which, and every
     candidate's count. Returns (policy, metrics)."""
     from ssm_imitation.config import resolved
-    from ssm_imitation.evaluate.pick import candidates, choose, validation_successes
+    from ssm_imitation.evaluate.pick import candidates, choose, trials_run, validation_successes
     from ssm_imitation.models import SeedEnsemble
     from ssm_imitation.policy.checkpoint import MODEL_FILE, save_checkpoint
     from ssm_imitation.report import update_metrics
@@ -281,7 +284,8 @@ def _pick(cfg: DictConfig, run_dir: Path, key: str, result, demos, metrics: dict
     log.info("pick: member %d, epoch %d, of %d candidates of %d members (validation successes %s of %d each)",
              chosen.member, chosen.epoch, len(cands), len(members), counts, trials)
     record = {"member": chosen.member, "epoch": chosen.epoch, "seed": result.members[chosen.member]["seed"],
-              "candidates": [[c.member, c.epoch] for c in cands], "successes": counts, "trials": trials}
+              "candidates": [[c.member, c.epoch] for c in cands], "successes": counts, "trials": trials,
+              "trials_run": [trials_run(c) for c in cands]}
     save_checkpoint(run_dir / MODEL_FILE, chosen.model.state_dict(), resolved(cfg),
                     {"train_key": key, "picked_member": chosen.member, "picked_epoch": chosen.epoch,
                      "epochs": int(cfg.train.epochs), "best_val_loss": chosen.val_loss, "complete": True})

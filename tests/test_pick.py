@@ -180,3 +180,35 @@ def test_with_pick_target_the_members_stop_at_the_first_that_reaches_it(tmp_path
     cfg = compose([*base, "train.pick=validation", "train.pick_target=1", "stages=[train]"])
     metrics = run(cfg, tmp_path / "all", {"model": "mamba", "a_init": "learned"})
     assert len(metrics["train"]["members"]) == 3 and metrics["train"]["pick"]["successes"] == [0, 0, 0]
+
+
+def test_the_race_stops_only_candidates_that_cannot_be_chosen(tmp_path, monkeypatch):
+    """validation_successes stops a candidate's trials once it can no longer tie the best before it:
+    its count is a lower bound below that best, the trials it ran are recorded, and the choice is
+    the one every trial gives. A candidate that can still tie runs on."""
+    from ssm_imitation.evaluate import pick
+    from ssm_imitation.evaluate.pick import Candidate, trials_run, validation_successes
+
+    outcomes = {0: [1, 1, 0], 1: [0, 0, 1], 2: [0, 1, 1], 3: [1, 1, 1]}  # candidate -> its 3 trials
+
+    def scripted(cfg, task_cfg, bilateral_cfg, model, demos, folder, *, stop, **kw):
+        done = []
+        for x in outcomes[model]:
+            done.append(x)
+            if stop(sum(done), len(done)):
+                break
+        return {"successes": sum(done), "trials": len(done)}
+
+    monkeypatch.setattr(pick, "evaluate_online", scripted)
+    cands = [Candidate(i, 10, i, 0.1 * (4 - i), tmp_path / f"c{i}") for i in outcomes]
+    for c in cands:
+        c.folder.mkdir()
+    ev = compose(["+model=mamba"])
+    args = dict(evaluate_cfg=ev.evaluate, task_cfg=ev.task, bilateral_cfg=ev.bilateral, demos=None, seed=0,
+                trials=3, obs_signals=["pos", "torque"], key="k")
+    raced = validation_successes(cands=cands, **args)
+    full = [sum(v) for v in outcomes.values()]
+    assert raced == [2, 0, 2, 3] and [trials_run(c) for c in cands] == [3, 2, 3, 3]
+    assert choose(raced, [c.val_loss for c in cands]) == choose(full, [c.val_loss for c in cands]) == 3
+    assert validation_successes(cands=cands, **args) == raced  # cached: no trial runs again
+    assert validation_successes(cands=cands[1:2], best=3, **{**args, "key": "other"}) == [0]  # a bar from before

@@ -339,8 +339,10 @@ def _check_seeds_disjoint(seeds: list[int], demos) -> None:
 
 def evaluate_online(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cfg: DictConfig,
                     encoder: TensorDictModuleBase, demos, run_dir, *, seed: int, obs_signals: Sequence[str],
-                    label: str, logger=None, figures: bool = True) -> dict:
+                    label: str, logger=None, figures: bool = True, stop=None) -> dict:
     """Run `evaluate.trials` closed-loop trials of `encoder` on the task; write the outputs.
+    `stop(successes, trials_done)`, if given, is asked after each group of `evaluate.batch` trials;
+    True ends the run there (the outputs are those of the trials run).
 
     `demos` (a `Demos`, or None) gives the demonstration seeds (kept apart from the trials') and the
     references of the trajectory metrics; `label` names the row (`model_label`). Writes under
@@ -402,6 +404,8 @@ def evaluate_online(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cf
                                          frames=frames if start == 0 else None, camera=str(ev.video_camera))
                     run_s += time.perf_counter() - t0
                     bar.update(len(chunk))
+                    if stop is not None and stop(sum(bool(t.success) for t in trials), len(trials)):
+                        break
         finally:
             env.close()
         link = _link_summary(trials, server, deadline_s) if udp else None

@@ -78,10 +78,15 @@ def choose(successes: Sequence[int], val_losses: Sequence[float]) -> int:
 
 def validation_successes(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cfg: DictConfig,
                          cands: Sequence[Candidate], demos, *, seed: int, trials: int, obs_signals: Sequence[str],
-                         key: str) -> list[int]:
+                         key: str, best: int = -1) -> list[int]:
     """The successes of each of `cands` in `trials` validation trials of `evaluate_cfg`'s execution
     (its period and low-pass; in process, no video, no loop-gain probes), cached by `key` (the
-    run's train key) in each candidate's folder."""
+    run's train key) in each candidate's folder.
+
+    A race (Maron and Moore's Hoeffding races, without the bound's slack): a candidate's trials stop
+    once it can no longer reach the most successes of the candidates before it (`best` for those
+    of earlier calls), so its count is then a lower bound below that best and `choose` never takes
+    it: the choice is the one all trials would give. `PICK_FILE` records the trials run."""
     cfg = OmegaConf.merge(evaluate_cfg, {"split": "validation", "first_trial": 0, "trials": int(trials), "video": False,
                                          "stability_every": None, "link": "inprocess", "link_address": None,
                                          "link_key_file": None})
@@ -91,13 +96,29 @@ def validation_successes(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilater
     for c in cands:
         cached = _cached(c.folder / PICK_FILE, pick_key)
         if cached is None:
+            bar = best  # a candidate that can no longer tie it does not matter
+
+            def hopeless(successes: int, done: int, bar=bar) -> bool:
+                return successes + (int(trials) - done) < bar
+
             summary = evaluate_online(cfg, task_cfg, bilateral_cfg, c.model, demos, c.folder, seed=seed,
-                                      obs_signals=obs_signals, figures=False,
+                                      obs_signals=obs_signals, figures=False, stop=hopeless,
                                       label=f"{type(c.model).__name__} member {c.member} epoch {c.epoch}")
             cached = int(summary["successes"] or 0)
-            atomic_write_json(c.folder / PICK_FILE, {"key": pick_key, "successes": cached, "trials": int(trials)})
+            atomic_write_json(c.folder / PICK_FILE, {"key": pick_key, "successes": cached, "trials": int(trials),
+                                                     "trials_run": int(summary["trials"])})
         counts.append(cached)
+        best = max(best, cached)
     return counts
+
+
+def trials_run(c: Candidate) -> int | None:
+    """How many validation trials candidate `c` ran (fewer than the pick's where the race stopped
+    it; None: not recorded, a pick of before the race)."""
+    try:
+        return int(json.loads((c.folder / PICK_FILE).read_text())["trials_run"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
 
 
 def _cached(path: Path, key: str) -> int | None:
