@@ -3,10 +3,11 @@ and the effect of each robustness measure alone.
 
 `write_selection_report(sweep_dir)` reads a `+experiment=select` sweep folder and writes
 `report/selection.md`. The choice per encoder: the candidate with the most validation successes
-over both tasks (and over the training seeds, where its block sweeps `train.seed`); a tie goes to the one whose validation trials got further in the task (the mean
-index of the furthest phase reached, `evaluate.online.phase_tally`), then to the lower mean best
-validation loss (demonstrations held out of training; comparable only within one objective). No
-test trial is read.
+over both tasks (and over the training seeds, where its block sweeps `train.seed`); a tie goes to
+the one whose validation trials got further in the task (the mean index of the furthest phase
+reached, `evaluate.online.phase_tally`), then to the lower mean best validation loss
+(demonstrations held out of training; comparable only within one objective). No test trial is
+read.
 """
 
 from __future__ import annotations
