@@ -193,7 +193,7 @@ def _stages(cfg: DictConfig, run_dir: Path, choices: dict, key: str, folder: Pat
         lender = borrow_training(run_dir, key, share_from) if share_from is not None else None
         if lender is not None:
             log.info("train: the same training (key %s) finished in %s; taken from there", key, lender)
-        enough = _enough(cfg, run_dir, key, demos) if cfg.train.pick_target is not None else None
+        enough, known = _enough(cfg, run_dir, key, demos) if cfg.train.pick_target is not None else (None, {})
         result = train(cfg.train, cfg.model, cfg.window, demos, run_dir, seed=seed, key=key, record=resolved(cfg),
                        logger=logger, objective=cfg.get("objective"), figures=figures, enough=enough)
         policy = result.model
@@ -201,7 +201,7 @@ def _stages(cfg: DictConfig, run_dir: Path, choices: dict, key: str, folder: Pat
         lender = lender or (trained.get("borrowed_from") if trained.get("key") == key else None)
         metrics = update_metrics(run_dir, "train", {"key": key, **result.summary(), "borrowed_from": lender})
         if result.members and cfg.train.pick == "validation":
-            policy, metrics = _pick(cfg, run_dir, key, result, demos, metrics)
+            policy, metrics = _pick(cfg, run_dir, key, result, demos, metrics, known)
     if "evaluate_offline" in stages:
         if metrics.get("offline", {}).get("key") == key:
             log.info("evaluate_offline: cached in %s", run_dir)
@@ -249,27 +249,29 @@ def _pick_args(cfg: DictConfig, key: str, demos) -> dict:
                 key=key)
 
 
-def _enough(cfg: DictConfig, run_dir: Path, key: str, demos):
+def _enough(cfg: DictConfig, run_dir: Path, key: str, demos) -> tuple:
     """`train.pick_target`'s stop for the trainer: member i is enough when one of its candidates has
-    that many validation successes (their trials run now, and the pick reads their counts back)."""
+    that many validation successes (their trials run now, and the pick reads their counts back).
+    Returns (the stop, member -> its candidates as the stop loaded them, for the pick)."""
     from ssm_imitation.evaluate.pick import member_candidates, validation_successes
 
     best = [-1]  # the most successes of the members so far: the race's bar for the next ones
+    known: dict = {}
 
     def enough(i: int, result) -> bool:
-        cands = member_candidates(run_dir, i, result.model, result.summary(), cfg.train.pick_every,
-                                  int(cfg.train.epochs))
-        best[0] = max(best[0], *validation_successes(cands=cands, best=best[0], **_pick_args(cfg, key, demos)))
+        known[i] = member_candidates(run_dir, i, result.model, result.summary(), cfg.train.pick_every,
+                                     int(cfg.train.epochs))
+        best[0] = max(best[0], *validation_successes(cands=known[i], best=best[0], **_pick_args(cfg, key, demos)))
         return best[0] >= int(cfg.train.pick_target)
 
-    return enough
+    return enough, known
 
 
-def _pick(cfg: DictConfig, run_dir: Path, key: str, result, demos, metrics: dict) -> tuple:
+def _pick(cfg: DictConfig, run_dir: Path, key: str, result, demos, metrics: dict, known: dict) -> tuple:
     """`train.pick=validation`: the candidate (a member's best-validation weights, or its weights
     at an epoch of `train.pick_every`) with the most validation successes (`evaluate.pick`)
     becomes the run's checkpoint and policy; metrics.json's train.pick says which, and every
-    candidate's count. Returns (policy, metrics)."""
+    candidate's count. `known`: the candidates `_enough` loaded. Returns (policy, metrics)."""
     from ssm_imitation.config import resolved
     from ssm_imitation.evaluate.pick import candidates, choose, trials_run, validation_successes
     from ssm_imitation.models import SeedEnsemble
@@ -277,7 +279,7 @@ def _pick(cfg: DictConfig, run_dir: Path, key: str, result, demos, metrics: dict
     from ssm_imitation.report import update_metrics
 
     members = list(result.model.members) if isinstance(result.model, SeedEnsemble) else [result.model]
-    cands = candidates(run_dir, members, result.members, cfg.train.pick_every, int(cfg.train.epochs))
+    cands = candidates(run_dir, members, result.members, cfg.train.pick_every, int(cfg.train.epochs), known)
     counts = validation_successes(cands=cands, **_pick_args(cfg, key, demos))
     chosen = cands[choose(counts, [c.val_loss for c in cands])]
     trials = int(cfg.train.pick_trials)

@@ -18,7 +18,11 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import sys
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from ssm_imitation.evaluate.pick import cannot_tie  # noqa: E402
 
 
 def _outcomes(run: Path, member: int, epoch: int) -> list[bool]:
@@ -41,7 +45,7 @@ def replay(run: Path) -> dict:
         s, used = 0, len(trials)
         for i, success in enumerate(trials):
             s += success
-            if s + (n - i - 1) < best:
+            if cannot_tie(s, i + 1, n, best):
                 used = i + 1
                 break
         counts.append(sum(trials[:used]))

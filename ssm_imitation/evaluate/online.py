@@ -355,7 +355,8 @@ def evaluate_online(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cf
     period = execution_period(task_cfg.control_period, ev.control_period)
     speed = float(task_cfg.control_period) / period
     cutoff = float(ev.hf_cutoff_hz) * speed  # the motion runs `speed` times faster
-    seeds = trial_seeds(seed, task_cfg.name, ev.trials, str(ev.split), int(ev.get("first_trial", 0)))
+    first_trial = int(ev.get("first_trial", 0))  # (configs recorded before the option have no key)
+    seeds = trial_seeds(seed, task_cfg.name, ev.trials, str(ev.split), first_trial)
     _check_seeds_disjoint(seeds, demos)
     demos_pos, updown, baseline = _demo_references(task_cfg, demos, float(ev.hf_cutoff_hz))
     batch = min(int(ev.batch), len(seeds))
@@ -415,7 +416,7 @@ def evaluate_online(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilateral_cf
     stability = _stability(policy, encoder, demos, obs_signals, ev.stability_every)
     records = [trial_record(t, period, cutoff, demos_pos, updown, n_cycles, envelope) for t in trials]
     summary = {"task": str(task_cfg.name), "label": label, "split": str(ev.split),
-               "first_trial": int(ev.get("first_trial", 0)), "control_period": period,
+               "first_trial": first_trial, "control_period": period,
                "lpf_tau": ev.lpf_tau, "reference": str(bilateral_cfg.policy_reference), **summarize(records, cutoff),
                **baseline, "trial_wall_s": run_s / len(trials), "model_share": model_share, "stability": stability,
                "link": link}

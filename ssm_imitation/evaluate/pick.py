@@ -32,7 +32,7 @@ from ssm_imitation.policy.checkpoint import load_checkpoint, snapshot_dir, snaps
 
 log = logging.getLogger(__name__)
 
-PICK_FILE = "pick.json"  # in a candidate's folder: {"key", "successes", "trials"}
+PICK_FILE = "pick.json"  # in a candidate's folder: {"key", "successes", "trials", "trials_run"}
 
 
 @dataclass(frozen=True)
@@ -62,10 +62,12 @@ def member_candidates(run_dir: str | Path, i: int, model: torch.nn.Module, summa
 
 
 def candidates(run_dir: str | Path, members: Sequence[torch.nn.Module], summaries: Sequence[dict],
-               every: int | None, epochs: int) -> list[Candidate]:
-    """Every member's candidates (`member_candidates`), member by member."""
-    return [c for i, (m, s) in enumerate(zip(members, summaries)) for c in member_candidates(run_dir, i, m, s, every,
-                                                                                             epochs)]
+               every: int | None, epochs: int, known: dict[int, list[Candidate]] | None = None) -> list[Candidate]:
+    """Every member's candidates (`member_candidates`), member by member; those of `known` (member ->
+    its candidates, already loaded) as they are."""
+    known = known or {}
+    return [c for i, (m, s) in enumerate(zip(members, summaries))
+            for c in (known[i] if i in known else member_candidates(run_dir, i, m, s, every, epochs))]
 
 
 def choose(successes: Sequence[int], val_losses: Sequence[float]) -> int:
@@ -94,12 +96,10 @@ def validation_successes(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilater
                                          sort_keys=True).encode()).hexdigest()[:16]
     counts = []
     for c in cands:
-        cached = _cached(c.folder / PICK_FILE, pick_key)
+        cached = _cached(c.folder, pick_key)
         if cached is None:
-            bar = best  # a candidate that can no longer tie it does not matter
-
-            def hopeless(successes: int, done: int, bar=bar) -> bool:
-                return successes + (int(trials) - done) < bar
+            def hopeless(successes: int, done: int, bar=best) -> bool:
+                return cannot_tie(successes, done, int(trials), bar)
 
             summary = evaluate_online(cfg, task_cfg, bilateral_cfg, c.model, demos, c.folder, seed=seed,
                                       obs_signals=obs_signals, figures=False, stop=hopeless,
@@ -112,19 +112,31 @@ def validation_successes(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilater
     return counts
 
 
+def cannot_tie(successes: int, done: int, trials: int, bar: int) -> bool:
+    """The race's rule: `successes` in the first `done` of `trials` trials can no longer reach `bar`."""
+    return successes + (trials - done) < bar
+
+
 def trials_run(c: Candidate) -> int | None:
     """How many validation trials candidate `c` ran (fewer than the pick's where the race stopped
     it; None: not recorded, a pick of before the race)."""
-    try:
-        return int(json.loads((c.folder / PICK_FILE).read_text())["trials_run"])
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
+    value = _record(c.folder).get("trials_run")
+    return value if isinstance(value, int) else None
 
 
-def _cached(path: Path, key: str) -> int | None:
-    """The successes recorded in `path` for `key` (None: none, another key, or unreadable)."""
+def _cached(folder: Path, key: str) -> int | None:
+    """The successes the folder's PICK_FILE records for `key` (None: none, another key, or unreadable)."""
+    record = _record(folder)
     try:
-        record = json.loads(path.read_text())
         return int(record["successes"]) if record.get("key") == key else None
-    except (OSError, ValueError, KeyError, TypeError):
+    except (KeyError, TypeError, ValueError):
         return None
+
+
+def _record(folder: Path) -> dict:
+    """The candidate folder's PICK_FILE ({} where there is none, or it is unreadable)."""
+    try:
+        record = json.loads((folder / PICK_FILE).read_text())
+    except (OSError, ValueError):
+        return {}
+    return record if isinstance(record, dict) else {}

@@ -300,7 +300,7 @@ def train(train_cfg: DictConfig, model_cfg: DictConfig, window_cfg: DictConfig, 
         fit_args = dict(ids=(fit_ids, val_ids), episodes=(fit, val), label=demos.meta["task"]["name"], logger=logger,
                         objective=objective, obs_signals=list(demos.meta["collect"]["obs_signals"]), figures=figures)
         members = int(tc.get("members", 1))
-        if members > 1 or tc.get("pick", "mean") == "validation":
+        if members > 1 or _picks(tc):
             return _fit_members(tc, model_cfg, window_cfg.length, run_dir, seed=train_seed, members=members, key=key,
                                 record=record, enough=enough, **fit_args)
         return _fit(tc, model_cfg, window_cfg.length, run_dir, seed=train_seed, key=key, record=record, **fit_args)
@@ -336,7 +336,7 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
     val_batch = make_batch(val, int(tc.horizon), model.chunk).to(device)
     history: list[dict] = []
     best = {"epoch": 0, "val_loss": math.inf, "weights": None}
-    keep = set(snapshot_epochs(tc.get("pick_every") if tc.get("pick", "mean") == "validation" else None,
+    keep = set(snapshot_epochs(tc.get("pick_every") if _picks(tc) else None,
                                int(tc.epochs)))
     snapshots: dict[int, dict] = {}  # epoch -> weights at its end, for the pick (train.pick_every)
     saved = load_train_state(run_dir / TRAIN_STATE_FILE)
@@ -428,6 +428,11 @@ def _fit(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_d
                        resumed_from_epoch=resumed_from)
 
 
+def _picks(tc: DictConfig) -> bool:
+    """Whether the run picks its executed weights by validation trials (`train.pick=validation`)."""
+    return tc.get("pick", "mean") == "validation"
+
+
 def _fit_members(tc: DictConfig, model_cfg: DictConfig, window_length: int | None, run_dir: Path, *, seed: int,
                  members: int, key: str, record: dict, enough: Callable[[int, TrainResult], bool] | None = None,
                  **fit_args) -> TrainResult:
@@ -453,7 +458,7 @@ def _fit_members(tc: DictConfig, model_cfg: DictConfig, window_length: int | Non
     plan = LossPlan.of(fit_args.get("objective"), horizon, fit)
     val_loss = results[0].best_val_loss if len(results) == 1 else \
         validation_loss(ensemble, make_batch(val, horizon, ensemble.chunk), plan)
-    if tc.get("pick", "mean") == "mean":  # with pick=validation the run's checkpoint is the picked member's (the app's)
+    if not _picks(tc):  # with pick=validation the run's checkpoint is the picked member's (the app's)
         info = {"train_key": key, "members": members, "best_val_loss": val_loss, "epochs": int(tc.epochs),
                 "complete": True}
         save_checkpoint(run_dir / MODEL_FILE, ensemble.state_dict(), record, info)
