@@ -8,6 +8,7 @@ defaults:
   - bilateral: default
   - data: default
   - collect: default
+  - operator: person
   - train: default
   - pick: none
   - evaluate: default

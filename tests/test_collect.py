@@ -83,7 +83,7 @@ def _operator_cfg():
     return compose([]).collect.operator
 
 
-def _operator(task: str, seed: int = 0, anchors=None, touch=None, **settings_changes):
+def _operator(task: str, seed: int = 0, anchors=None, touch=None, cfg=None, **settings_changes):
     import dataclasses
 
     from ssm_imitation.teleop.session import SITE
@@ -94,7 +94,7 @@ def _operator(task: str, seed: int = 0, anchors=None, touch=None, **settings_cha
 
     leader = LeaderArm()
     q0 = np.r_[INIT_ARM_QPOS, INIT_FINGER]
-    settings = dataclasses.replace(OperatorSettings.from_cfg(_operator_cfg()), **settings_changes)
+    settings = dataclasses.replace(OperatorSettings.from_cfg(cfg or _operator_cfg()), **settings_changes)
     axis_qpos = np.array([leader.model.joint(j).qposadr[0] for j in AXIS_JOINTS])
     op = Operator(load_plan(task), leader.model, np.random.default_rng(seed), settings=settings, site=SITE,
                   axis_qpos=axis_qpos, q0=q0, anchors=anchors or {}, touch=touch, dt=leader.dt)
@@ -177,6 +177,28 @@ def test_same_seed_same_variation_other_seed_other():
     c, _ = _operator("up_down_twice", seed=4)
     assert np.array_equal(a._q, b._q) and a.time_scale == b.time_scale
     assert a._q.shape != c._q.shape or not np.allclose(a._q, c._q)
+
+
+def test_a_steady_operator_keeps_the_plans_timing_and_varies_the_path():
+    """operator=steady: at every seed each segment takes the plan's nominal duration on the
+    minimum-jerk profile, with no hesitation; where the hand goes still varies with the seed.
+    operator=person (the default) varies the timing."""
+    from ssm_imitation.teleop.plan import load_plan
+
+    steady = compose(["operator=steady"]).collect.operator
+    nominal = [(seg.name, seg.duration_s) for seg in load_plan("case_loading").segments]
+    anchors = {"box": np.array([0.26, 0.10, 0.0]), "case": np.array([0.26, -0.10, 0.005])}
+    paths = []
+    for seed in (3, 4):
+        op, _ = _operator("case_loading", seed=seed, anchors=anchors, cfg=steady)
+        moves = [op._move, *op._queue]
+        assert op.time_scale == 1.0 and all(m.skew == 0.0 for m in moves)
+        assert [(m.name, m.duration_s) for m in moves] == nominal
+        paths.append(np.concatenate([m.pos for m in moves if m.pos is not None]))
+    assert not np.allclose(*paths)
+    person = [_operator("case_loading", seed=seed, anchors=anchors)[0] for seed in (3, 4)]
+    assert any(op.time_scale != 1.0 for op in person)
+    assert compose([]).collect == compose(["operator=person"]).collect
 
 
 def test_operator_backs_off_and_realigns_away_from_the_wall_it_meets():
