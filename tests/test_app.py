@@ -76,6 +76,26 @@ def test_study_runs_of_the_same_training_train_once(data_root, tmp_path):
     assert again["train"]["borrowed_from"] == "a"  # a rerun keeps the record
 
 
+def test_study_runs_of_the_same_seed_ensemble_take_its_members(data_root, tmp_path):
+    """A seed ensemble's training (train.members, as a pick's) is lent member by member: the
+    borrower resumes the lender's finished members, trains none of them again, and executes the
+    same weights."""
+    from ssm_imitation.policy.checkpoint import load_policy
+    from ssm_imitation.train.checkpoint import TRAIN_STATE_FILE
+
+    base = ["+model=lstm", f"data.root={data_root}", *TINY, "train.members=2"]
+    first = run(compose(base), tmp_path / "a", {"model": "lstm"}, share_from=tmp_path)
+    second = run(compose([*base, "evaluate.lpf_tau=0.3"]), tmp_path / "b", {"model": "lstm"}, share_from=tmp_path)
+    assert first["train"]["borrowed_from"] is None and second["train"]["borrowed_from"] == "a"
+    assert [m["seed"] for m in second["train"]["members"]] == [0, 1]
+    for i in range(2):  # the same history, to the epochs' wall times: nothing trained again
+        curve = f"member{i}/loss_curve.csv"
+        assert (tmp_path / "b" / curve).read_text() == (tmp_path / "a" / curve).read_text()
+        assert (tmp_path / "b" / f"member{i}" / TRAIN_STATE_FILE).is_file()
+    a, b = load_policy(tmp_path / "a").state_dict(), load_policy(tmp_path / "b").state_dict()
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
 def _app(*args, cwd, env=None, timeout=120):
     return subprocess.run([sys.executable, "-m", "ssm_imitation", *args], cwd=cwd, capture_output=True, text=True,
                           timeout=timeout, env={**os.environ, "PYTHONPATH": str(ROOT), **(env or {})})

@@ -18,6 +18,7 @@ from pathlib import Path
 import torch
 
 from ssm_imitation.files import atomic_path
+from ssm_imitation.models.ensemble import member_key
 from ssm_imitation.policy.checkpoint import CHECKSUM, MODEL_FILE, CheckpointError, read_checkpoint
 
 TRAIN_STATE_FILE = "train_state.pt"  # resumable training state
@@ -37,28 +38,51 @@ def borrow_training(run_dir: str | Path, key: str, root: str | Path) -> str | No
     """Copy into `run_dir` the training state of a finished training of train key `key` from another
     run folder under `root` (a study's sweep folder: its runs that differ only in evaluation, an LPF
     or a speed-up, train the same weights), so that `train` resumes it instead of training again.
+    A seed ensemble's (`train.members`, a pick's too) is its members' states (`member<i>/`): the
+    lender's complete members are lent in order, and `train` trains any member beyond them.
     Returns the lending folder's name, or None (`run_dir` has a training of its own, or none matches).
-    A lender's checkpoint metadata says its training of `key` is complete, and its train state
-    passes `load_train_state` and `check_train_state`."""
+    A lent state's checkpoint metadata says its training is complete, and the state passes
+    `load_train_state` and `check_train_state`."""
     import shutil
 
     run_dir, root = Path(run_dir), Path(root)
-    if (run_dir / TRAIN_STATE_FILE).exists() or (run_dir / MODEL_FILE).exists() or not root.is_dir():
+    own = (run_dir / TRAIN_STATE_FILE, run_dir / MODEL_FILE, run_dir / member_key(0) / TRAIN_STATE_FILE)
+    if any(p.exists() for p in own) or not root.is_dir():
         return None
     for other in sorted(p for p in root.iterdir() if p.is_dir() and p.resolve() != run_dir.resolve()):
-        if not (other / MODEL_FILE).is_file() or not (other / TRAIN_STATE_FILE).is_file():
-            continue
-        try:
-            info = read_checkpoint(other)[2]
-            if info.get("train_key") != key or not info.get("complete"):
-                continue
-            check_train_state(other, load_train_state(other / TRAIN_STATE_FILE))  # lend only a sound state
-        except CheckpointError:
-            continue  # not a lender; its own run reports what is wrong with it
-        with atomic_path(run_dir / TRAIN_STATE_FILE) as tmp:  # `train` checks the key it holds
-            shutil.copyfile(other / TRAIN_STATE_FILE, tmp)
-        return other.name
+        lent = _lendable(other, key)
+        for rel in lent:
+            (run_dir / rel).parent.mkdir(parents=True, exist_ok=True)
+            with atomic_path(run_dir / rel) as tmp:  # `train` checks the key each holds
+                shutil.copyfile(other / rel, tmp)
+        if lent:
+            return other.name
     return None
+
+
+def _lendable(run_dir: Path, key: str) -> list[str]:
+    """The train states (paths in `run_dir`) of its finished training of `key`: its own, or its
+    members' while they are complete (member0, member1, ...); [] if none."""
+    if _complete(run_dir, key):
+        return [TRAIN_STATE_FILE]
+    lent: list[str] = []
+    while _complete(run_dir / member_key(len(lent)), f"{key}/{member_key(len(lent))}"):
+        lent.append(f"{member_key(len(lent))}/{TRAIN_STATE_FILE}")
+    return lent
+
+
+def _complete(folder: Path, key: str) -> bool:
+    """Whether `folder` holds a complete, sound training of train key `key` (checkpoint and state)."""
+    if not (folder / MODEL_FILE).is_file() or not (folder / TRAIN_STATE_FILE).is_file():
+        return False
+    try:
+        info = read_checkpoint(folder)[2]
+        if info.get("train_key") != key or not info.get("complete"):
+            return False
+        check_train_state(folder, load_train_state(folder / TRAIN_STATE_FILE))  # lend only a sound state
+    except CheckpointError:
+        return False  # not a lender; its own run reports what is wrong with it
+    return True
 
 
 def save_train_state(path: str | Path, state: dict) -> Path:
