@@ -185,12 +185,13 @@ def _stages(cfg: DictConfig, run_dir: Path, choices: dict, key: str, folder: Pat
     from ssm_imitation.config import resolved
     from ssm_imitation.report import update_metrics, write_report
     from ssm_imitation.train import train
+    from ssm_imitation.evaluate.pick import PICK_FILE
     from ssm_imitation.train.checkpoint import borrow_training
 
     seed, stages, figures = int(cfg.seed), set(cfg.stages), bool(cfg.figures)
     logger = _logger(cfg, run_dir, choices)  # after the acceptance: it makes <run>/logs
     if "train" in stages:
-        lender = borrow_training(run_dir, key, share_from) if share_from is not None else None
+        lender = borrow_training(run_dir, key, share_from, also=(PICK_FILE,)) if share_from is not None else None
         if lender is not None:
             log.info("train: the same training (key %s) finished in %s; taken from there", key, lender)
         enough, known = _enough(cfg, run_dir, key, demos) if cfg.train.pick_target is not None else (None, {})

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 import torch
@@ -212,3 +213,27 @@ def test_the_race_stops_only_candidates_that_cannot_be_chosen(tmp_path, monkeypa
     assert choose(raced, [c.val_loss for c in cands]) == choose(full, [c.val_loss for c in cands]) == 3
     assert validation_successes(cands=cands, **args) == raced  # cached: no trial runs again
     assert validation_successes(cands=cands[1:2], best=3, **{**args, "key": "other"}) == [0]  # a bar from before
+
+
+def test_a_faster_run_executes_the_pick_of_its_training_period(tmp_path):
+    """The pick's trials run at the period the weights were trained at, whatever the run's
+    evaluate.control_period; so in a study a run executed 4x faster takes the 100 ms run's members
+    and their counts (no training, no pick trial run again) and executes the same weights, at its
+    own period."""
+    root = tmp_path / "demos"
+    base = [*SHORT, f"data.root={root}", "train.pick=validation", "train.pick_every=1",
+            "stages=[train,evaluate_online]"]
+    write_synthetic_demos(compose(base), LENGTHS)
+    study, choices = tmp_path / "study", {"model": "mamba", "a_init": "learned"}
+    slow = run(compose(base), study / "a", choices, share_from=study)
+    fast = run(compose([*base, "evaluate.control_period=0.025"]), study / "b", choices, share_from=study)
+    alone = run(compose([*base, "evaluate.control_period=0.025"]), tmp_path / "alone", choices)
+    assert fast["train"]["borrowed_from"] == "a" and alone["train"]["borrowed_from"] is None
+    assert fast["train"]["pick"] == slow["train"]["pick"] == alone["train"]["pick"]
+    summary = json.loads((tmp_path / "alone" / "member0" / "online" / "summary.json").read_text())
+    assert summary["control_period"] == 0.1 and summary["split"] == "validation"  # the pick's trials
+    ran = [p.parent.parent.relative_to(study / "b") for p in (study / "b").rglob("online/summary.json")]
+    assert ran == [Path(".")]  # only the run's own test trials ran
+    assert fast["online"]["control_period"] == 0.025 and slow["online"]["control_period"] == 0.1
+    a, b = load_policy(study / "a").state_dict(), load_policy(study / "b").state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a)

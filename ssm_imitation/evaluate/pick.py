@@ -82,14 +82,17 @@ def validation_successes(evaluate_cfg: DictConfig, task_cfg: DictConfig, bilater
                          cands: Sequence[Candidate], demos, *, seed: int, trials: int, obs_signals: Sequence[str],
                          key: str, best: int = -1) -> list[int]:
     """The successes of each of `cands` in `trials` validation trials of `evaluate_cfg`'s execution
-    (its period and low-pass; in process, no video, no loop-gain probes), cached by `key` (the
-    run's train key) in each candidate's folder.
+    (its low-pass; in process, no video, no loop-gain probes) at the period the weights were trained
+    at (`evaluate.control_period` is the run's execution, not the pick's: a run executed faster, the
+    4x row, executes the weights its training period's pick chooses), cached by `key` (the run's
+    train key) in each candidate's folder.
 
     A race (Maron and Moore's Hoeffding races, without the bound's slack): a candidate's trials stop
     once it can no longer reach the most successes of the candidates before it (`best` for those
     of earlier calls), so its count is then a lower bound below that best and `choose` never takes
     it: the choice is the one all trials would give. `PICK_FILE` records the trials run."""
     cfg = OmegaConf.merge(evaluate_cfg, {"split": "validation", "first_trial": 0, "trials": int(trials), "video": False,
+                                         "control_period": None,
                                          "stability_every": None, "link": "inprocess", "link_address": None,
                                          "link_key_file": None})
     pick_key = hashlib.sha256(json.dumps([key, evaluation_record(cfg)],

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import io
+from collections.abc import Sequence
 from pathlib import Path
 
 import torch
@@ -34,12 +35,14 @@ def recorded_train_key(run_dir: str | Path) -> str | None:
     return None if state is None else state.get("key")
 
 
-def borrow_training(run_dir: str | Path, key: str, root: str | Path) -> str | None:
+def borrow_training(run_dir: str | Path, key: str, root: str | Path, also: Sequence[str] = ()) -> str | None:
     """Copy into `run_dir` the training state of a finished training of train key `key` from another
     run folder under `root` (a study's sweep folder: its runs that differ only in evaluation, an LPF
     or a speed-up, train the same weights), so that `train` resumes it instead of training again.
     A seed ensemble's (`train.members`, a pick's too) is its members' states (`member<i>/`): the
-    lender's complete members are lent in order, and `train` trains any member beyond them.
+    lender's complete members are lent in order, and `train` trains any member beyond them. The
+    files named in `also` (records keyed by the train key, a pick's counts) are lent from the lent
+    folders and the folders below them.
     Returns the lending folder's name, or None (`run_dir` has a training of its own, or none matches).
     A lent state's checkpoint metadata says its training is complete, and the state passes
     `load_train_state` and `check_train_state`."""
@@ -51,6 +54,8 @@ def borrow_training(run_dir: str | Path, key: str, root: str | Path) -> str | No
         return None
     for other in sorted(p for p in root.iterdir() if p.is_dir() and p.resolve() != run_dir.resolve()):
         lent = _lendable(other, key)
+        lent += [str(f.relative_to(other)) for folder in {Path(r).parent for r in lent} for name in also
+                 for f in sorted((other / folder).rglob(name))]
         for rel in lent:
             (run_dir / rel).parent.mkdir(parents=True, exist_ok=True)
             with atomic_path(run_dir / rel) as tmp:  # `train` checks the key each holds
