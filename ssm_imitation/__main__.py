@@ -183,9 +183,9 @@ def _stages(cfg: DictConfig, run_dir: Path, choices: dict, key: str, folder: Pat
     """The stages of an accepted run (see `run`) after its records; `demos` and `policy` as `run`
     loaded them (None if it did not). Returns metrics.json's content."""
     from ssm_imitation.config import resolved
+    from ssm_imitation.evaluate.pick import PICK_FILE
     from ssm_imitation.report import update_metrics, write_report
     from ssm_imitation.train import train
-    from ssm_imitation.evaluate.pick import PICK_FILE
     from ssm_imitation.train.checkpoint import borrow_training
 
     seed, stages, figures = int(cfg.seed), set(cfg.stages), bool(cfg.figures)
