@@ -23,13 +23,16 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from ssm_imitation.evaluate.pick import cannot_tie  # noqa: E402
+from ssm_imitation.models.ensemble import member_key  # noqa: E402
+from ssm_imitation.policy.checkpoint import snapshot_dir  # noqa: E402
 
 
 def _outcomes(run: Path, member: int, epoch: int) -> list[bool]:
     """The candidate's validation trials in order (its snapshot's folder, else its member's best)."""
-    path = run / f"member{member}" / f"epoch{epoch}" / "online" / "trials.csv"
+    folder = run / member_key(member)
+    path = snapshot_dir(folder, epoch) / "online" / "trials.csv"
     if not path.is_file():
-        path = run / f"member{member}" / "online" / "trials.csv"
+        path = folder / "online" / "trials.csv"
     with open(path, newline="") as f:
         return [row["success"] == "True" for row in csv.DictReader(f)]
 
