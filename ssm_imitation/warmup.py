@@ -20,9 +20,10 @@ import os
 import subprocess
 import sys
 
-# (module, kernel) of the stages after the collection: the training's scan, the policy's step,
+# (module, kernel) of the stages after the collection: the training's scan and conv, the policy's step,
 # the closed loop's substeps
 KERNELS = (("ssm_imitation.models.selective_scan", "_scan_fwd_1"), ("ssm_imitation.models.selective_scan", "_scan_bwd_1"),
+           ("ssm_imitation.models.block_op", "_conv_fwd"), ("ssm_imitation.models.block_op", "_conv_bwd"),
            ("ssm_imitation.models.mamba", "_fused_step"), ("ssm_imitation.control.lockstep", "policy_substeps"))
 MAMBA = "ssm_imitation.models.Mamba"
 

@@ -12,7 +12,9 @@ from ssm_imitation.config_schema import config_problems
 from ssm_imitation.errors import ConfigError
 from ssm_imitation.keys import ACTION, IS_INIT, MAMBA_CONV, MAMBA_SSM, NEXT, OBSERVATION
 from ssm_imitation.models import Mamba
-from ssm_imitation.models.selective_scan import selective_scan, selective_scan_torch, ssm_numba, ssm_torch
+from ssm_imitation.models.block_op import mamba_block_numba
+from ssm_imitation.models.mamba import MambaBlock
+from ssm_imitation.models.selective_scan import selective_scan, selective_scan_torch, ssm_torch
 from ssm_imitation.train.device import resolve_device
 
 
@@ -82,7 +84,7 @@ def test_mamba_torch_scan_equals_numba_scan_in_sequence_and_training():
     for other in ("torch", "auto"):
         for a, b in zip(outs["numba"], outs[other]):
             assert ((a - b).abs() / (1.0 + a.abs())).max() < 1e-5
-    assert models["auto"]._scan_fn(torch.device("cpu")) is ssm_numba
+    assert models["auto"]._scan_fn(torch.device("cpu")) is None  # each block one numba op
     assert models["auto"]._scan_fn(torch.device("meta")) is ssm_torch
     with pytest.raises(RuntimeError, match="model.scan=numba runs on the CPU only"):
         models["numba"]._scan_fn(torch.device("meta"))
@@ -90,19 +92,29 @@ def test_mamba_torch_scan_equals_numba_scan_in_sequence_and_training():
         Mamba(scan="cuda")
 
 
-@pytest.mark.parametrize("gated", [False, True])
-def test_fused_ssm_op_equals_torch_ops(gated):
-    """softplus, scan, D skip and gate in one numba op (the CPU block) against the torch ops (float64)."""
-    (x, dt, a, b, c, h0), reset = _scan_inputs(torch.float64, nt=33)
-    g = torch.Generator().manual_seed(2)
-    d_skip = torch.randn(x.shape[-1], generator=g, dtype=torch.float64)
-    z = torch.randn(x.shape, generator=g, dtype=torch.float64) if gated else None
-    inputs = [x, dt * 3 - 1, a, b, c, h0, d_skip] + ([z] if gated else [])
+@pytest.mark.parametrize("gmlp,skips", [(False, True), (True, True), (True, False)])
+def test_the_block_as_one_numba_op_equals_its_torch_ops(gmlp, skips):
+    """The CPU block (`block_op`: projections, conv, softplus, scan, D skip, gate in one autograd op)
+    against the block in torch ops with the torch scan (float64): the output, both traces and the
+    gradients of u, the carried states and every weight, with a loss on the traces too; resets on
+    a row's first step, inside a row and on the conv's taps back from a reset."""
+    torch.manual_seed(3)
+    block = MambaBlock(5, 6, 3, 4, 2, gmlp, {"learn": True, "init": "constant", "value": -1.0}, skips=skips).double()
+    g = torch.Generator().manual_seed(4)
+    u = torch.randn(3, 23, 5, generator=g, dtype=torch.float64)
+    h0 = torch.randn(3, 6, 3, generator=g, dtype=torch.float64)
+    conv0 = torch.randn(3, 6, 3, generator=g, dtype=torch.float64)
+    reset = torch.zeros(3, 23, dtype=torch.bool)
+    reset[0, 0] = reset[1, 2] = reset[1, 9] = reset[2, 22] = True
+    weights = [torch.randn(s, generator=g, dtype=torch.float64) for s in ((3, 23, 5), (3, 23, 6, 3), (3, 23, 6, 3))]
     outs = []
-    for op in (ssm_numba, ssm_torch):
-        args = [v.clone().requires_grad_() for v in inputs]
-        y, hs = op(*args[:6], reset, *args[6:])
-        (y.sin().sum() + hs.cos().sum()).backward()
-        outs.append([y.detach(), hs.detach(), *(v.grad for v in args)])
-    for numba_v, torch_v in zip(*outs):  # dA sums over every step: the chunked scan's rounding shows most there
-        assert ((numba_v - torch_v).abs() / (1.0 + numba_v.abs())).max() < 1e-8
+    for run in (lambda *v: mamba_block_numba(block, *v), lambda *v: block(*v, ssm=ssm_torch)):
+        block.zero_grad()
+        args = [v.clone().requires_grad_() for v in (u, h0, conv0)]
+        out, hs, conv = run(args[0], reset, args[1], args[2])
+        (sum((o * w).sum() for o, w in zip((out, hs, conv), weights)) + out.sin().sum()).backward()
+        outs.append([out.detach(), hs.detach(), conv.detach(), *(v.grad for v in args),
+                     *(p.grad for p in block.parameters())])
+    assert len(outs[0]) == len(outs[1]) and all(v is not None for v in outs[0])
+    for fused, ops in zip(*outs):
+        assert ((fused - ops).abs() / (1.0 + ops.abs())).max() < 1e-9

@@ -108,6 +108,31 @@ def test_chunks_with_carried_state_equal_one_sequence(name):
 
 
 @pytest.mark.parametrize("name", list(FACTORIES))
+def test_the_tensor_sequence_path_is_the_tensordict_one_bit_for_bit(name):
+    """`Encoder.sequence` (the trainer's path) gives what sequence mode writes, from a carried state
+    and in train mode with gradients (dropout drawn from the same seed), and the same gradients."""
+    model = make(name).train()
+    obs, is_init = episodes(2, 30, resets=[(1, 17)])
+    with torch.no_grad():
+        first = run_sequence(model, obs[:, :10], is_init[:, :10])
+    state = {k: first[NEXT, k][:, -1] for k in model.state_spec()}
+    torch.manual_seed(5)
+    out = run_sequence(model, obs[:, 10:], is_init[:, 10:], state)
+    torch.manual_seed(5)
+    pred, traces = model.sequence(obs[:, 10:], is_init[:, 10:], state)
+    assert pred.shape == (2, 20, model.chunk, 16) and torch.equal(pred[..., 0, :], out[ACTION])
+    assert sorted(traces) == sorted(model.state_spec())
+    assert all(torch.equal(traces[k], out[NEXT, k]) for k in traces)
+    params = [p for p in model.parameters() if p.requires_grad]
+    if params:
+        want = torch.autograd.grad(out[ACTION].square().sum(), params)
+        got = torch.autograd.grad(pred[..., 0, :].square().sum(), params)
+        assert all(torch.equal(a, b) for a, b in zip(want, got))
+    with pytest.raises(ValueError, match="shape"):
+        model.sequence(obs, is_init, {k: v[:1] for k, v in state.items()}) if state else model.sequence(obs[0], is_init)
+
+
+@pytest.mark.parametrize("name", list(FACTORIES))
 def test_is_init_mid_row_resets_exactly_there(name):
     """Row = episode A then, from step k, episode B: equals A alone before k and B alone from k."""
     model = make(name)

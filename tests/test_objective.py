@@ -153,7 +153,7 @@ def test_the_closed_loop_passes_feed_the_commands_back_and_the_gradient_runs_thr
     three, n3, outs = objective_loss(model, obs, is_init, {}, batch_targets, masks, None, LossPlan(1, rollout=3))
     assert n3 == 3 * n1 and len(outs) == 3
     # the third pass's first-step input is recorded, its later inputs are the second pass's commands
-    probe = torch.autograd.grad(outs[2][ACTION][:, 5].sum(), outs[1][ACTION], retain_graph=True)[0]
+    probe = torch.autograd.grad(outs[2][0][:, 5, 0].sum(), outs[1][0], retain_graph=True)[0][..., 0, :]
     assert probe[:, 4, :7].abs().sum() > 0 and probe[:, 5:].abs().sum() == 0 and probe[:, 4, 7:].abs().sum() == 0
     assert three > one
 

@@ -17,7 +17,7 @@ from ssm_imitation.keys import ACTION, IS_INIT, LEADER, OBSERVATION, POS, TORQUE
 from ssm_imitation.models.sequence import eval_pass
 from ssm_imitation.policy.checkpoint import MODEL_FILE, CheckpointError
 from ssm_imitation.train import train, train_key
-from ssm_imitation.train import objective as objective_mod
+from ssm_imitation.models.base import Encoder
 from ssm_imitation.train import trainer as trainer_mod
 from ssm_imitation.train.checkpoint import TRAIN_STATE_FILE, load_train_state
 from ssm_imitation.train.trainer import normalization_stats, split_train_val
@@ -100,14 +100,14 @@ def test_normalisation_comes_from_the_fitting_demos_only(trained, demos):
 
 def test_recurrent_models_train_in_chunks_with_carried_state(demos, tmp_path, monkeypatch):
     calls = []
-    real = objective_mod.run_sequence
+    real = Encoder.sequence
 
     def spy(model, obs, is_init, state=None):
         if model.training:  # (not the validation passes)
             calls.append((obs.shape[1], sorted(state or {}), bool(is_init[:, 0].all())))
         return real(model, obs, is_init, state)
 
-    monkeypatch.setattr(objective_mod, "run_sequence", spy)
+    monkeypatch.setattr(Encoder, "sequence", spy)
     result = fit(tiny_cfg(tmp_path, "train.epochs=1", "train.batch_size=6"), demos, tmp_path)
     # 5 fitting demos in one batch padded to the longest: chunks of 20, the state carried after the first
     longest = max(LENGTHS[i] for i in demos.indices("train"))

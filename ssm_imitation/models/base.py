@@ -186,6 +186,32 @@ class Encoder(TensorDictModuleBase):
             state[k] = value.reshape(batch, *shape).to(dtype)
         return state
 
+    def sequence(self, obs: torch.Tensor, is_init: torch.Tensor, state: dict[str, torch.Tensor] | None = None
+                 ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """Sequence mode on plain tensors (the trainer's path: no tensordict per call): the physical
+        observation [B, T, obs_dim], is_init [B, T] (or [B, T, 1]) and the state at t = 0 (key ->
+        [B, ...]; missing: zeros) -> (the physical actions [B, T, chunk, act_dim], key -> the state
+        after every step [B, T, ...]). The same numbers as `forward` in sequence mode."""
+        if obs.ndim != 3 or obs.shape[-1] != self.obs_dim:
+            raise ValueError(f"sequence expects an observation [B, T, {self.obs_dim}], got {list(obs.shape)}")
+        nb, nt = obs.shape[:2]
+        init = {}
+        for k, (shape, dtype) in self.state_spec().items():
+            value = (state or {}).get(k)
+            dtype = dtype or self.float_dtype
+            if value is None:
+                init[k] = torch.zeros(nb, *shape, dtype=dtype, device=self.obs_mean.device)
+            elif tuple(value.shape) != (nb, *shape):
+                raise ValueError(f"state {k!r} has shape {list(value.shape)}, expected {[nb, *shape]}")
+            else:
+                init[k] = value.to(dtype)
+        return self._sequence_pass(obs, is_init.reshape(nb, nt).to(torch.bool), init)
+
+    def _sequence_pass(self, obs, reset, state):
+        """obs [B, T, obs_dim] physical, reset [B, T] bool, state at t = 0 -> (actions [B, T, chunk, act_dim], traces)."""
+        y, nxt = self._sequence(self.normalize_observation(obs.to(self.float_dtype)), reset, state)
+        return self.denormalize_action(y, obs), nxt
+
     def forward(self, td: TensorDictBase) -> TensorDictBase:
         obs = td.get(OBSERVATION)
         is_init = td.get(IS_INIT, None)
@@ -194,20 +220,19 @@ class Encoder(TensorDictModuleBase):
         if is_init is None:
             raise KeyError(f"the encoder needs {IS_INIT!r} (TorchRL's InitTracker adds it)")
         is_init = is_init.reshape(obs.shape[:-1]).to(torch.bool)
-        x = self.normalize_observation(obs.to(self.float_dtype))
         if recurrent_mode():
             if td.ndim not in (1, 2):
                 raise ValueError(f"sequence mode expects a tensordict of batch [B, T] or [T], got {list(td.shape)}")
-            seq_shape = tuple(td.shape) if td.ndim == 2 else (1, td.shape[0])
-            nb, nt = seq_shape
-            x, reset = x.reshape(nb, nt, -1), is_init.reshape(nb, nt)
-            state = self._read_state(td, nb, first_step=True)
-            y, nxt = self._sequence(x, reset, state)
+            nb, nt = tuple(td.shape) if td.ndim == 2 else (1, td.shape[0])
+            a, nxt = self._sequence_pass(obs.reshape(nb, nt, -1), is_init.reshape(nb, nt),
+                                         self._read_state(td, nb, first_step=True))
         else:
             nb = td.numel()
             state = self._read_state(td, nb, first_step=False)
-            y, nxt = self._step(x.reshape(nb, -1), is_init.reshape(nb), state)
-        a = self.denormalize_action(y, obs.reshape(*y.shape[:-1], -1)).reshape(*td.shape, self.chunk, self.act_dim)
+            x = self.normalize_observation(obs.to(self.float_dtype)).reshape(nb, -1)
+            y, nxt = self._step(x, is_init.reshape(nb), state)
+            a = self.denormalize_action(y, obs.reshape(nb, -1))
+        a = a.reshape(*td.shape, self.chunk, self.act_dim)
         td.set(ACTION, a[..., 0, :])
         if self.chunk > 1:
             td.set(ACTION_CHUNK, a)

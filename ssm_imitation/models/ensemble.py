@@ -72,6 +72,15 @@ class SeedEnsemble(TensorDictModuleBase):
         specs = {member_key(i): m.make_tensordict_primer().primers for i, m in enumerate(self.members)}
         return TensorDictPrimer(Composite(specs), expand_specs=True)
 
+    def sequence(self, obs: torch.Tensor, is_init: torch.Tensor, state: dict | None = None) -> tuple[torch.Tensor, dict]:
+        """`Encoder.sequence` of every member (its state at t = 0 under `member_key(i)`): the mean of
+        their physical actions [B, T, chunk, act_dim], and member_key(i) -> member i's traces."""
+        preds, traces = [], {}
+        for i, member in enumerate(self.members):
+            pred, traces[member_key(i)] = member.sequence(obs, is_init, (state or {}).get(member_key(i)))
+            preds.append(pred)
+        return torch.stack(preds).mean(0), traces
+
     def forward(self, td: TensorDictBase) -> TensorDictBase:
         actions, chunks = [], []
         for i, (member, keys) in enumerate(zip(self.members, self._keys)):

@@ -37,7 +37,8 @@ from torchrl.modules import recurrent_mode
 
 from ssm_imitation.keys import ACTION, ACTION_CHUNK, IS_INIT, MAMBA_CONV, MAMBA_SSM, NEXT, OBSERVATION
 from ssm_imitation.models.base import Encoder
-from ssm_imitation.models.selective_scan import _phi, ssm_numba, ssm_torch
+from ssm_imitation.models.block_op import mamba_block_numba
+from ssm_imitation.models.selective_scan import _phi, ssm_torch
 
 SCANS = ("auto", "numba", "torch")  # the `scan` choices, see Mamba._scan_fn
 A_GEOMETRIC_RATIO = 0.4  # default ratio between successive fixed A entries over the state axes
@@ -131,10 +132,12 @@ class MambaBlock(nn.Module):
             y = y + taps[j] * w[j]
         return F.silu(y), state
 
-    def forward(self, u, reset, h0, conv0, ssm=ssm_numba):
+    def forward(self, u, reset, h0, conv0, ssm=None):
         """u [B, T, d_model] -> (u + block(u) [B, T, d_model] (block(u) alone without `skips`), h trace
-        [B, T, C, N], conv state [B, T, C, K-1]). `ssm`: softplus, selective scan, D skip and gate in
-        one numba op (`ssm_numba`), or in torch ops (`ssm_torch`: any device, torch.export)."""
+        [B, T, C, N], conv state [B, T, C, K-1]). `ssm` None: the whole block as one numba op (CPU,
+        `block_op.mamba_block_numba`); `ssm_torch`: in torch ops (any device, torch.export)."""
+        if ssm is None:
+            return mamba_block_numba(self, u, reset, h0, conv0)
         xz = self.in_proj(u)
         x, z = (xz.chunk(2, dim=-1) if self.gmlp else (xz, None))
         x, conv_next = self._conv(x, reset, conv0)
@@ -177,13 +180,14 @@ class Mamba(Encoder):
                 MAMBA_CONV: ((self.n_blocks, self.d_inner, self.d_conv - 1), None)}
 
     def _scan_fn(self, device: torch.device):
-        """The blocks' SSM op for tensors on `device`: `scan` = numba (`ssm_numba`, CPU only), torch
-        (`ssm_torch`, the chunked torch scan, any device) or auto (numba on the CPU, torch elsewhere)."""
+        """The blocks' `ssm` for tensors on `device`: `scan` = numba (None: each block one numba op,
+        CPU only), torch (`ssm_torch`, the chunked torch scan, any device) or auto (numba on the CPU,
+        torch elsewhere)."""
         if self.scan == "torch" or (self.scan == "auto" and device.type != "cpu"):
             return ssm_torch
         if device.type != "cpu":
             raise RuntimeError(f"model.scan=numba runs on the CPU only, the model is on {device}; use scan=auto or torch")
-        return ssm_numba
+        return None
 
     def _sequence(self, x, reset, state, scan=None):
         scan = scan or self._scan_fn(x.device)
@@ -193,6 +197,8 @@ class Mamba(Encoder):
             u, h, c = block(u, reset, state[MAMBA_SSM][:, i], state[MAMBA_CONV][:, i], scan)
             hs.append(h)
             convs.append(c)
+        if self.n_blocks == 1:  # a view: no copy of the traces (the training step reads their last step only)
+            return self.head(u), {MAMBA_SSM: hs[0].unsqueeze(2), MAMBA_CONV: convs[0].unsqueeze(2)}
         return self.head(u), {MAMBA_SSM: torch.stack(hs, 2), MAMBA_CONV: torch.stack(convs, 2)}
 
     def export_step(self, x, reset, state):

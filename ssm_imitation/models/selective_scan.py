@@ -15,9 +15,10 @@ Both evaluate expm1(delta A) in the loop with `_expm1`, a polynomial that LLVM v
 expm1 does not vectorise, and torch's over a materialised [B, T, N, D] product took longer than
 the forward recursion itself).
 
-`ssm_numba` is a Mamba block's whole SSM in one such op (softplus of delta, scan, D skip, gate
-SiLU(z); softplus and SiLU in torch). `selective_scan_torch` / `ssm_torch` are the same
-in plain torch ops, a chunked parallel scan: any device (a GPU), `torch.export`.
+The kernels also take a Mamba block's D skip and gate SiLU(z) (`block_op`, the block as one
+autograd op on the CPU); `selective_scan` is the plain scan on them. `selective_scan_torch` /
+`ssm_torch` are the same in plain torch ops, a chunked parallel scan: any device (a GPU),
+`torch.export`.
 """
 
 from __future__ import annotations
@@ -134,7 +135,7 @@ def _scan_bwd(x, delta, a, inv_a, bm, cm, h0, reset, hs, dy, dhs, has_dhs, d_ski
     """Reverse pass in the layout of `_scan_fwd`; with k = Bbar/B = em1/A:
     dk/ddelta = exp(z), dk/dA = delta^2 phi'(z), dAbar/ddelta = A exp(z), dAbar/dA = delta exp(z).
     The batch rows in parallel (`_scan_bwd_1`: one after another, for one thread); `scratch`
-    [B, 2 N + 5, D] as `_scan_fwd`'s."""
+    [B, 2 N + 7, D] as `_scan_fwd`'s."""
     for b in numba.prange(x.shape[0]):
         _bwd_row(b, x, delta, a, inv_a, bm, cm, h0, reset, hs, dy, dhs, has_dhs, d_skip, gate, gated,
                  dx, ddelta, da_b, db, dc, dh0, dd_b, dgate, scratch[b])
@@ -152,7 +153,10 @@ def _scan_bwd_1(x, delta, a, inv_a, bm, cm, h0, reset, hs, dy, dhs, has_dhs, d_s
 @numba.njit(inline="always", cache=True, fastmath=_FASTMATH)
 def _bwd_row(b, x, delta, a, inv_a, bm, cm, h0, reset, hs, dy, dhs, has_dhs, d_skip, gate, gated,
              dx, ddelta, da_b, db, dc, dh0, dd_b, dgate, scratch):
-    """Batch row b of `_scan_bwd`; scratch [2 N + 5, D]."""
+    """Batch row b of `_scan_bwd`; scratch [2 N + 7, D]. The work of a state axis n is split into
+    loops over d that each store to one or two arrays: written as one loop with all seven stores,
+    LLVM left it scalar (its run-time alias checks between the stores and the loads), and the
+    kernel took 2-3x as long."""
     _, nt, nd = x.shape
     ns = a.shape[0]
     f = x.dtype.type
@@ -161,6 +165,7 @@ def _bwd_row(b, x, delta, a, inv_a, bm, cm, h0, reset, hs, dy, dhs, has_dhs, d_s
     g, da_acc = scratch[:ns], scratch[ns:2 * ns]  # dL/dh_t flowing back from step t + 1; dL/dA's sum
     dd_acc, gx, gdt = scratch[2 * ns], scratch[2 * ns + 1], scratch[2 * ns + 2]
     gy, ysc = scratch[2 * ns + 3], scratch[2 * ns + 4]  # dL/d(C . h + d_skip x); C . h (for the gate's gradient)
+    gn, em1 = scratch[2 * ns + 5], scratch[2 * ns + 6]  # state axis n's dL/dh_t; expm1(delta A)
     for n in range(ns):
         for d in range(nd):
             g[n, d] = zero
@@ -184,33 +189,38 @@ def _bwd_row(b, x, delta, a, inv_a, bm, cm, h0, reset, hs, dy, dhs, has_dhs, d_s
             cn = cm[b, t, n]
             db_acc = zero
             dc_acc = zero
+            hrow, grow, prow, arow, iarow, darow = hs[b, t, n], g[n], prev[n], a[n], inv_a[n], da_acc[n]
+            for d in range(nd):
+                gn[d] = grow[d] + cn * gy[d]
+                dc_acc += hrow[d] * gy[d]
+            if has_dhs:
+                drow = dhs[b, t, n]
+                for d in range(nd):
+                    gn[d] += drow[d]
+            if gated:
+                for d in range(nd):
+                    ysc[d] += cn * hrow[d]
+            for d in range(nd):
+                e = _expm1(delta[b, t, d] * arow[d])
+                em1[d] = e
+                db_acc += gn[d] * e * iarow[d] * x[b, t, d]
+            for d in range(nd):
+                gx[d] += gn[d] * em1[d] * iarow[d] * bn
+            for d in range(nd):
+                gdt[d] += gn[d] * (em1[d] + one) * (prow[d] * keep * arow[d] + bn * x[b, t, d])
+            # dk/dA = delta^2 phi'(z): its series near z = 0, else (delta exp(z) - k) / A with 1/A given
+            # (a divide here took the whole kernel to twice the time)
             for d in range(nd):
                 dt = delta[b, t, d]
-                xv = x[b, t, d]
-                dyv = gy[d]
-                an = a[n, d]
-                hn = hs[b, t, n, d]
-                hp = prev[n, d] * keep
-                gn = g[n, d] + cn * dyv
-                if has_dhs:
-                    gn += dhs[b, t, n, d]
-                dc_acc += hn * dyv
-                if gated:
-                    ysc[d] += cn * hn
-                e = _expm1(dt * an)
+                e = em1[d]
                 ea = e + one
-                k = e * inv_a[n, d]
-                bx = bn * xv
-                gx[d] += gn * k * bn
-                db_acc += gn * k * xv
-                gdt[d] += gn * ea * (hp * an + bx)
-                zz = dt * an
-                near0 = abs(zz) < small  # both branches computed, then selected: the loop vectorises
-                zs = one if near0 else zz
-                series = c2 + zz * (c3 + zz * (c8 + zz * (c30 + zz * (c144 + zz * c840))))
-                dphi = series if near0 else (zs * ea - e) / (zs * zs)
-                da_acc[n, d] += gn * dt * (hp * ea + dt * dphi * bx)
-                g[n, d] = gn * ea * keep
+                ia = iarow[d]
+                zz = dt * arow[d]
+                series = dt * dt * (c2 + zz * (c3 + zz * (c8 + zz * (c30 + zz * (c144 + zz * c840)))))
+                dk = series if abs(zz) < small else (dt * ea - e * ia) * ia
+                darow[d] += gn[d] * (prow[d] * keep * dt * ea + dk * bn * x[b, t, d])
+            for d in range(nd):
+                grow[d] = gn[d] * (em1[d] + one) * keep
             db[b, t, n] = db_acc
             dc[b, t, n] = dc_acc
         for d in range(nd):
@@ -252,51 +262,43 @@ def _use_torch_threads() -> bool:
 
 
 class _SelectiveScan(torch.autograd.Function):
-    """Tensors in the kernels' layout (d_inner last): A [N, D], h0 [B, N, D], hs [B, T, N, D].
-    `dt` is delta, or its pre-softplus input when `softplus` (torch's softplus, threshold 20);
-    d_skip [D]; z [B, T, D] (the gate SiLU(z)) or None. softplus and SiLU run in torch, the
-    loops over time (with expm1) in numba."""
+    """The plain scan (`selective_scan`) on the kernels: tensors in their layout (d_inner last), A
+    [N, D], h0 [B, N, D], hs [B, T, N, D]; no D skip, no gate. (A Mamba block's SSM, with softplus,
+    D skip and gate, runs on the same kernels inside `block_op._MambaBlockOp`.)"""
 
     @staticmethod
-    def forward(ctx, x, dt, a, bm, cm, h0, reset, d_skip, z, softplus):
+    def forward(ctx, x, delta, a, bm, cm, h0, reset):
         scan = _scan_fwd if _use_torch_threads() else _scan_fwd_1
         nb, nt, nd = x.shape
         y = x.new_empty(nb, nt, nd)
         hs = x.new_empty(nb, nt, a.shape[0], nd)
         a_c = a.detach().contiguous()
-        delta = torch.nn.functional.softplus(dt.detach()) if softplus else dt.detach().contiguous()
         inv_a = 1.0 / a_c
-        gate = torch.nn.functional.silu(z.detach()) if z is not None else x.new_zeros(1, 1, 1)
-        scan(_np(x), delta.numpy(), a_c.numpy(), _np(inv_a), _np(bm), _np(cm), _np(h0), _np(reset), _np(d_skip),
-             _np(gate), z is not None, y.numpy(), hs.numpy(), x.new_empty(nb, a.shape[0] + 1, nd).numpy())
-        ctx.save_for_backward(x, dt, delta, a_c, inv_a, bm, cm, h0, reset, hs, d_skip, z, gate)
-        ctx.softplus = softplus
+        no_skip, no_gate = x.new_zeros(nd), x.new_zeros(1, 1, 1)
+        scan(_np(x), _np(delta), a_c.numpy(), _np(inv_a), _np(bm), _np(cm), _np(h0), _np(reset), no_skip.numpy(),
+             no_gate.numpy(), False, y.numpy(), hs.numpy(), x.new_empty(nb, a.shape[0] + 1, nd).numpy())
+        ctx.save_for_backward(x, delta, a_c, inv_a, bm, cm, h0, reset, hs, no_skip, no_gate)
         ctx.set_materialize_grads(False)
         return y, hs
 
     @staticmethod
     def backward(ctx, dy, dhs):
         scan = _scan_bwd if _use_torch_threads() else _scan_bwd_1
-        x, dt, delta, a, inv_a, bm, cm, h0, reset, hs, d_skip, z, gate = ctx.saved_tensors
+        x, delta, a, inv_a, bm, cm, h0, reset, hs, no_skip, no_gate = ctx.saved_tensors
         if dy is None:
             dy = torch.zeros_like(x)
         has_dhs = dhs is not None
         dhs_np = _np(dhs) if has_dhs else np.zeros((1, 1, 1, 1), dtype=_np(x).dtype)
-        gated = z is not None
-        dx, ddelta = torch.empty_like(x), torch.empty_like(delta)
+        dx, ddelta = torch.empty_like(x), torch.empty_like(x)
         db, dc = torch.empty_like(bm), torch.empty_like(cm)
         dh0 = torch.empty_like(h0)
         da_b = x.new_empty(x.shape[0], *a.shape)
         dd_b = x.new_empty(x.shape[0], x.shape[2])
-        dgate = torch.empty_like(x) if gated else x.new_empty(1, 1, 1)
         scan(_np(x), _np(delta), _np(a), _np(inv_a), _np(bm), _np(cm), _np(h0), _np(reset), _np(hs), _np(dy),
-             dhs_np, has_dhs, _np(d_skip), _np(gate), gated, dx.numpy(), ddelta.numpy(), da_b.numpy(), db.numpy(),
-             dc.numpy(), dh0.numpy(), dd_b.numpy(), dgate.numpy(),
-             x.new_empty(x.shape[0], 2 * a.shape[0] + 5, x.shape[2]).numpy())
-        if ctx.softplus:
-            ddelta = torch.ops.aten.softplus_backward(ddelta, dt.detach(), 1.0, 20.0)
-        dz = torch.ops.aten.silu_backward(dgate, z.detach()) if gated else None
-        return dx, ddelta, da_b.sum(0), db, dc, dh0, None, dd_b.sum(0), dz, None
+             dhs_np, has_dhs, no_skip.numpy(), no_gate.numpy(), False, dx.numpy(), ddelta.numpy(), da_b.numpy(),
+             db.numpy(), dc.numpy(), dh0.numpy(), dd_b.numpy(), no_gate.numpy(),
+             x.new_empty(x.shape[0], 2 * a.shape[0] + 7, x.shape[2]).numpy())
+        return dx, ddelta, da_b.sum(0), db, dc, dh0, None
 
 
 def _check_shapes(x, delta, A, B, C):
@@ -330,22 +332,15 @@ def selective_scan(x, delta, A, B, C, h0=None, reset=None):
     nb, nt, nd = x.shape
     h0 = x.new_zeros(nb, nd, A.shape[1]) if h0 is None else h0
     reset = torch.zeros(nb, nt, dtype=torch.bool) if reset is None else reset
-    y, hs = _SelectiveScan.apply(x, delta, A.T, B, C, h0.transpose(1, 2), reset.to(torch.bool), x.new_zeros(nd), None,
-                                 False)
-    return y, hs.transpose(2, 3)
-
-
-def ssm_numba(x, dt, A, B, C, h0, reset, d_skip, z=None):
-    """The SSM of a Mamba block in one numba op: y = (scan(x, softplus(dt)) + d_skip * x) * SiLU(z)
-    (no gate when z is None), and the state trace; arguments as `selective_scan`, `dt` before the
-    softplus (torch's, threshold 20), d_skip [d_inner], z [batch, T, d_inner]."""
-    _check_shapes(x, dt, A, B, C)
-    y, hs = _SelectiveScan.apply(x, dt, A.T, B, C, h0.transpose(1, 2), reset.to(torch.bool), d_skip, z, True)
+    y, hs = _SelectiveScan.apply(x, delta, A.T, B, C, h0.transpose(1, 2), reset.to(torch.bool))
     return y, hs.transpose(2, 3)
 
 
 def ssm_torch(x, dt, A, B, C, h0, reset, d_skip, z=None):
-    """`ssm_numba` in plain torch ops (the chunked `selective_scan_torch`): any device, `torch.export`."""
+    """The SSM of a Mamba block in torch ops: y = (scan(x, softplus(dt)) + d_skip * x) * SiLU(z) (no
+    gate when z is None) with the chunked `selective_scan_torch`, and the state trace; arguments as
+    `selective_scan`'s, `dt` before the softplus, d_skip [d_inner], z [batch, T, d_inner]. Any
+    device, `torch.export`; on the CPU the block runs as one numba op (`block_op`) instead."""
     y, hs = selective_scan_torch(x, torch.nn.functional.softplus(dt), A, B, C, h0, reset)
     y = y + d_skip * x
     return (y * torch.nn.functional.silu(z) if z is not None else y), hs

@@ -6,7 +6,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.modules import set_recurrent_mode
 
-from ssm_imitation.keys import IS_INIT, NEXT, OBSERVATION
+from ssm_imitation.keys import IS_INIT, OBSERVATION
 
 
 def state_keys(model) -> list:
@@ -23,9 +23,10 @@ def run_sequence(model, obs: torch.Tensor, is_init: torch.Tensor, state: dict | 
         return model(td)
 
 
-def final_state(model, out: TensorDict) -> dict:
-    """The state after the last step of a pass, detached, to carry into the next chunk."""
-    return {k: out[NEXT, k][:, -1].detach() for k in state_keys(model)}
+def last_state(traces: dict) -> dict:
+    """The state after the last step of a pass (`Encoder.sequence`'s traces), detached, to carry
+    into the next chunk."""
+    return {k: v[:, -1].detach() for k, v in traces.items()}
 
 
 def eval_pass(model, obs: torch.Tensor, is_init: torch.Tensor) -> TensorDict:

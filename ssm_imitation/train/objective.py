@@ -33,7 +33,6 @@ from dataclasses import dataclass
 
 import torch
 
-from ssm_imitation.models.sequence import run_sequence
 from ssm_imitation.keys import ACTION, ACTION_CHUNK, ACTION_SIGNALS, N_AXES, OBSERVATION, POS, TORQUE
 
 TARGETS = ("absolute", "motion", "motion_angles")
@@ -141,9 +140,11 @@ def squared_error(model, pred: torch.Tensor, targets: torch.Tensor, masks: torch
     """(sum of the (weighted) squared errors on normalised signals over the masked rows, their
     weight in values): pred and targets [B, T, chunk, 16] physical, masks (and weights) [B, T, chunk]."""
     diff = (model.normalize_action(pred) - model.normalize_action(targets)).pow(2)
-    if weights is None:
-        return diff[masks].sum(), float(masks.sum()) * diff.shape[-1]
-    return (diff * weights[..., None])[masks].sum(), float(weights[masks].sum()) * diff.shape[-1]
+    if weights is not None:
+        diff = diff * weights[..., None]
+    # where, not indexing: the same sum without a gather and its scatter in the backward
+    total = torch.where(masks[..., None], diff, diff.new_zeros(())).sum()
+    return total, float(masks.sum() if weights is None else weights[masks].sum()) * diff.shape[-1]
 
 
 def objective_loss(model, obs: torch.Tensor, is_init: torch.Tensor, state: dict, targets: torch.Tensor,
@@ -151,14 +152,14 @@ def objective_loss(model, obs: torch.Tensor, is_init: torch.Tensor, state: dict,
     """The loss of one chunk of steps: `plan.rollout` sequence passes from `state`, each on the
     inputs the previous pass's commands make (`closed_loop_inputs`), the rows weighted by `weights`
     (`LossPlan.weights` of the batch; None: alike); returns (summed squared error, its weight in
-    values, the passes' output tensordicts)."""
-    se, n, outs = 0.0, 0.0, []
+    values, the passes' `Encoder.sequence` outputs: (physical actions [B, T, chunk, 16], state traces))."""
+    se, n, passes = 0.0, 0.0, []
     x = obs
     for r in range(plan.rollout):
-        out = run_sequence(model, x, is_init, state)
-        e, m = squared_error(model, predicted_chunk(model, out), targets, masks, weights)
+        pred, traces = model.sequence(x, is_init, state)
+        e, m = squared_error(model, pred, targets, masks, weights)
         se, n = se + e, n + m
-        outs.append(out)
+        passes.append((pred, traces))
         if r + 1 < plan.rollout:
-            x = closed_loop_inputs(obs, out[ACTION], plan.horizon)
-    return se, n, outs
+            x = closed_loop_inputs(obs, pred[..., 0, :], plan.horizon)
+    return se, n, passes

@@ -38,7 +38,7 @@ from ssm_imitation.data.batching import EpisodeBatch, PaddedEpisodes, make_batch
 from ssm_imitation.data.store import collection_identity
 from ssm_imitation.keys import ACTION, EPISODE, OBSERVATION
 from ssm_imitation.models.ensemble import SeedEnsemble, member_key
-from ssm_imitation.models.sequence import final_state, run_sequence
+from ssm_imitation.models.sequence import last_state
 from ssm_imitation.seeding import derive_seed, numpy_rng
 from ssm_imitation.policy.checkpoint import MODEL_FILE, build_model, save_checkpoint, snapshot_dir, snapshot_epochs
 from ssm_imitation.train.checkpoint import TRAIN_STATE_FILE, check_train_state, load_train_state, save_train_state
@@ -49,7 +49,6 @@ from ssm_imitation.train.objective import (
     LossPlan,
     action_base,
     objective_loss,
-    predicted_chunk,
     squared_error,
     target_stats,
 )
@@ -181,13 +180,11 @@ def _train_epoch(model, optimizer, fit: PaddedEpisodes, tc, window: int | None, 
                 break
             obs, init, targets = batch.obs[:, s:s + step], batch.is_init[:, s:s + step], batch.targets[:, s:s + step]
             w = None if weights is None else weights[:, s:s + step]
-            se, n, outs = objective_loss(model, obs, init, state, targets, masks, w, plan)
+            se, n, passes = objective_loss(model, obs, init, state, targets, masks, w, plan)
             if self_feedback > 0:  # the same targets from inputs that carry its own predictions
-                fed = feed_back(obs, outs[0][ACTION].detach(), self_feedback, horizon, gen)
-                e, m = squared_error(model, predicted_chunk(model, run_sequence(model, fed, init, state)), targets,
-                                     masks, w)
+                fed = feed_back(obs, passes[0][0][..., 0, :].detach(), self_feedback, horizon, gen)
+                e, m = squared_error(model, model.sequence(fed, init, state)[0], targets, masks, w)
                 se, n = se + e, n + m
-            out = outs[-1]
             optimizer.zero_grad(set_to_none=True)
             (se / n).backward()
             se = se.detach()
@@ -198,7 +195,7 @@ def _train_epoch(model, optimizer, fit: PaddedEpisodes, tc, window: int | None, 
             optimizer.step()
             total, count = total + se.item(), count + n
             if window:
-                state = final_state(model, out)
+                state = last_state(passes[-1][1])
     return total / count, sum(norms) / len(norms), len(norms)
 
 
