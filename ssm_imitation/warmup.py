@@ -64,7 +64,8 @@ def stop(proc: subprocess.Popen | None) -> None:
 
 
 def _compile_mamba() -> None:
-    """One training step and one policy step of a tiny Mamba (float32, one thread, as training runs)."""
+    """One training step and one policy step of a tiny Mamba (float32, one thread, as training runs),
+    then a sequence pass on the process's threads (as the offline evaluation runs)."""
     import torch
     from tensordict import TensorDict
 
@@ -72,6 +73,7 @@ def _compile_mamba() -> None:
     from ssm_imitation.models import Mamba
     from ssm_imitation.models.sequence import run_sequence
 
+    threads = torch.get_num_threads()  # the offline evaluation's (training sets train.num_threads, then this back)
     torch.set_num_threads(1)
     model = Mamba(d_model=8)
     obs, init = torch.zeros(2, 4, 16), torch.zeros(2, 4, 1, dtype=torch.bool)
@@ -79,6 +81,8 @@ def _compile_mamba() -> None:
     model.eval()
     with torch.no_grad():
         model(TensorDict({OBSERVATION: torch.zeros(1, 16), IS_INIT: torch.ones(1, 1, dtype=torch.bool)}, [1]))
+        torch.set_num_threads(threads)  # the parallel scan, where there is more than one thread
+        run_sequence(model, obs, init)
 
 
 def _compile_closed_loop(task: str) -> None:
