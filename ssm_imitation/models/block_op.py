@@ -7,7 +7,7 @@ each written out by hand in one `torch.autograd.Function`: the projections as pl
 products (torch's, without autograd inside), the causal conv and the selective scan as numba
 loops (`_conv_fwd` / `_conv_bwd`, and the scan kernels of `selective_scan`), softplus and SiLU in
 torch. The numbers are those of the torch-op block up to float rounding (the sums in another
-order); `tests/test_models.py` holds the two paths to each other, values and gradients.
+order); `tests/test_device.py` holds the two paths to each other, values and gradients.
 """
 
 from __future__ import annotations
