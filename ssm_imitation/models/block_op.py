@@ -17,7 +17,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from ssm_imitation.models.selective_scan import (_FASTMATH, _scan_bwd, _scan_bwd_1, _scan_fwd, _scan_fwd_1,
+from ssm_imitation.models.selective_scan import (_FASTMATH, _np, _scan_bwd, _scan_bwd_1, _scan_fwd, _scan_fwd_1,
                                                  _use_torch_threads)
 
 
@@ -87,10 +87,6 @@ def _conv_bwd(dc, x, conv0, reset, w, dstate, has_dstate, dx, dconv0, dw, dbias)
                         dst[d] += dstate[b, t, j - 1, d]
 
 
-def _np(t: torch.Tensor) -> np.ndarray:
-    return t.detach().contiguous().numpy()
-
-
 class _MambaBlockOp(torch.autograd.Function):
     """u [B, T, d_model] -> (the block's output [B, T, d_model], the h trace [B, T, d_inner, d_state],
     the conv state trace [B, T, d_inner, K-1]); the arguments as `mamba_block_numba`'s."""
@@ -105,10 +101,12 @@ class _MambaBlockOp(torch.autograd.Function):
         xr = xz[:, :di].contiguous().view(nb, nt, di)
         z = xz[:, di:].view(nb, nt, di) if gmlp else None
         w = conv_w[:, 0, :].t().contiguous()  # [K, C]
-        conv0_t = (conv0.transpose(1, 2)).contiguous()  # [B, K-1, C]
+        conv0_t = conv0.transpose(1, 2).contiguous()  # [B, K-1, C]
+        reset = reset.contiguous()  # (saved so: the backward's kernels take it as it is)
+        reset_np = reset.numpy()
         c = u.new_empty(nb, nt, di)
         state = u.new_empty(nb, nt, k - 1, di)
-        _conv_fwd(xr.numpy(), conv0_t.numpy(), _np(reset), w.numpy(), _np(conv_b), c.numpy(), state.numpy())
+        _conv_fwd(xr.numpy(), conv0_t.numpy(), reset_np, w.numpy(), _np(conv_b), c.numpy(), state.numpy())
         xs = F.silu(c)
         dbc = xs.view(nb * nt, di) @ w_x.T
         dtr = dbc[:, :rank]
@@ -124,7 +122,7 @@ class _MambaBlockOp(torch.autograd.Function):
         hs = u.new_empty(nb, nt, ns, di)
         scan = _scan_fwd if _use_torch_threads() else _scan_fwd_1
         scan(xs.numpy(), delta.numpy(), a_k.numpy(), inv_a.numpy(), bm.numpy(), cm.numpy(), h0_k.numpy(),
-             _np(reset), _np(d_skip), _np(gate), gmlp, y.numpy(), hs.numpy(), u.new_empty(nb, ns + 1, di).numpy())
+             reset_np, _np(d_skip), _np(gate), gmlp, y.numpy(), hs.numpy(), u.new_empty(nb, ns + 1, di).numpy())
         out = (y.view(nb * nt, di) @ w_out.T).view(nb, nt, dm)
         if skips:
             out = out + u
@@ -155,7 +153,8 @@ class _MambaBlockOp(torch.autograd.Function):
         dd_b = xs.new_empty(nb, di)
         dgate = torch.empty_like(xs) if gmlp else xs.new_empty(1, 1, 1)
         scan = _scan_bwd if _use_torch_threads() else _scan_bwd_1
-        scan(xs.numpy(), delta.numpy(), a_k.numpy(), inv_a.numpy(), bm.numpy(), cm.numpy(), h0_k.numpy(), _np(reset),
+        reset_np = reset.numpy()
+        scan(xs.numpy(), delta.numpy(), a_k.numpy(), inv_a.numpy(), bm.numpy(), cm.numpy(), h0_k.numpy(), reset_np,
              hs.numpy(), dy.numpy(), dhs_k, has_dhs, _np(d_skip), gate.numpy(), gmlp, dxs.numpy(), ddelta.numpy(),
              da_b.numpy(), dbm.numpy(), dcm.numpy(), dh0_k.numpy(), dd_b.numpy(), dgate.numpy(),
              xs.new_empty(nb, 2 * ns + 7, di).numpy())
@@ -171,7 +170,7 @@ class _MambaBlockOp(torch.autograd.Function):
         has_dstate = dstate is not None
         dstate_k = (dstate.transpose(2, 3).contiguous().numpy() if has_dstate
                     else np.zeros((1, 1, 1, 1), xs.numpy().dtype))
-        _conv_bwd(dc.numpy(), xr.numpy(), conv0_t.numpy(), _np(reset), w.numpy(), dstate_k, has_dstate, dxr.numpy(),
+        _conv_bwd(dc.numpy(), xr.numpy(), conv0_t.numpy(), reset_np, w.numpy(), dstate_k, has_dstate, dxr.numpy(),
                   dconv0_t.numpy(), d_w.numpy(), d_conv_b.numpy())
         dxz = dxr.view(nb * nt, di)
         if gmlp:
