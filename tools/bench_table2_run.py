@@ -4,13 +4,16 @@
 
 One Table II run is `python -m ssm_imitation +model=mamba task=case_loading` with its demonstrations
 cached: the stages train (200 epochs), evaluate_offline and evaluate_online (20 test trials, the
-loop-gain probes). It runs on this tree and on the tree of commit `--before` (tools/_before.tree,
-each its own process and its own run folder; each collects its demonstration set first, untimed),
-alternating, `--repeats` times, and prints the core time (user + system CPU seconds of the run's
-processes) and the wall time of each, and after / before. The runs compute the same model
-(`model.d_model=32 model.dropout=0.0`, absolute targets, the configuration of the main job at
-0edf791), so the ratio is the code's, not the configuration's. Target: after <= 0.5 x before.
-Writes benchmarks/table2_run.json.
+loop-gain probes). It runs on the tree of commit `--before` (tools/_before.tree) and twice on this
+tree: with the run's figures, like the code before (which drew them in every run, the studies'
+included), and as the paper study and the selection run it now (`figures=false`: a study draws a
+run's figures only where its report shows them). Each is its own process and its own run folder;
+each tree collects its demonstration set first, untimed. The three alternate, `--repeats` times;
+the script prints the core time (user + system CPU seconds of the run's processes) and the wall
+time of each, and after / before for both. The runs compute the same model (`model.d_model=32
+model.dropout=0.0`, absolute targets, the configuration of the main job at 0edf791), so the ratio
+is the code's, not the configuration's; the figures change no result. Target: the study's run
+<= 0.5 x before. Writes benchmarks/table2_run.json.
 """
 
 from __future__ import annotations
@@ -56,27 +59,33 @@ def main() -> None:
     p.add_argument("overrides", nargs="*", help="more overrides for both runs")
     args = p.parse_args()
     old = tree(args.before)
-    now = {"after": (ROOT, [*RUN, "objective=absolute", *args.overrides]), "before": (old, [*RUN, *args.overrides])}
+    after = [*RUN, "objective=absolute", *args.overrides]
+    sides = {"before": (old, [*RUN, *args.overrides]), "after": (ROOT, after),
+             "study": (ROOT, [*after, "figures=false"])}
     with tempfile.TemporaryDirectory(prefix="table2_run_") as tmp:
         work = Path(tmp)
-        for tag, (root, overrides) in now.items():  # the demonstration sets, untimed
+        for tag in ("before", "after"):  # the demonstration sets, untimed (one per tree)
+            root, overrides = sides[tag]
             _job(root, work, tag, overrides, "stages=[collect]")
-        times: dict[str, list[tuple[float, float]]] = {"before": [], "after": []}
+        times: dict[str, list[tuple[float, float]]] = {tag: [] for tag in sides}
         for _ in range(args.repeats):
-            for tag in ("before", "after"):
-                root, overrides = now[tag]
-                times[tag].append(_job(root, work, tag, overrides, STAGES))
+            for tag, (root, overrides) in sides.items():
+                times[tag].append(_job(root, work, "before" if tag == "before" else "after", overrides, STAGES))
                 core, wall = times[tag][-1]
                 print(f"{tag:6s} core {core:6.1f} s  wall {wall:6.1f} s", flush=True)
     med = {tag: sorted(v)[len(v) // 2] for tag, v in times.items()}
-    ratio = med["after"][0] / med["before"][0]
+    ratio = {tag: med[tag][0] / med["before"][0] for tag in ("after", "study")}
     print(f"one Table II run ({' '.join(RUN)}, {STAGES}): core {med['before'][0]:.1f} s at {args.before} -> "
-          f"{med['after'][0]:.1f} s now: {ratio:.2f}x (target {TARGET})")
+          f"{med['after'][0]:.1f} s now with its figures ({ratio['after']:.2f}x), {med['study'][0]:.1f} s as the "
+          f"studies run it ({ratio['study']:.2f}x; target {TARGET})")
     write_record("table2_run", [
-        row("one Table II run (Mamba, case loading), core time now / before", ratio, "x",
-            f"the same run on the code at {args.before}, same machine, alternating", TARGET,
-            f"median of {args.repeats}; train + offline + 20 trials, demos cached"),
-        row("one Table II run, core time now", med["after"][0], "s", "-"),
+        row("one Table II run (Mamba, case loading) as the studies run it, core time now / before", ratio["study"], "x",
+            f"the same run on the code at {args.before} (figures drawn, as its studies did), same machine, alternating",
+            TARGET, f"median of {args.repeats}; train + offline + 20 trials, demos cached; figures=false"),
+        row("the same run with its figures, core time now / before", ratio["after"], "x",
+            f"the same run on the code at {args.before}", None, f"median of {args.repeats}; like for like"),
+        row("one Table II run as the studies run it, core time now", med["study"][0], "s", "-"),
+        row("one Table II run with its figures, core time now", med["after"][0], "s", "-"),
         row(f"one Table II run, core time at {args.before}", med["before"][0], "s", "-"),
     ], sys.argv[1:])
 
