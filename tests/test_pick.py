@@ -63,16 +63,17 @@ def test_the_pick_preset_sets_the_keys_and_is_judged_on_fresh_validation_trials(
     trials that judge a picking run must come after the pick's own."""
     preset = compose(["+model=mamba", "pick=validation"])
     assert train_key(preset) == train_key(compose(["+model=mamba", "train.members=10", "train.pick=validation",
-                                                   "train.pick_every=20", "train.pick_target=9"]))
+                                                   "train.pick_every=20", "train.pick_trials=20",
+                                                   "train.pick_target=18"]))
     assert train_key(compose(["+model=mamba", "pick=none"])) == train_key(compose(["+model=mamba"]))
     # the paper's Mamba picks by default (its selection block's choice); pick=none is one encoder
     assert train_key(compose(["+model=mamba_paper"])) == train_key(compose(["+model=mamba_paper", "pick=validation"]))
     assert compose(["+model=mamba_paper", "pick=none"]).train.members == 1
-    with pytest.raises(InvalidConfig, match=r"evaluate.first_trial=9: must be at least train.pick_trials \(10\)"):
+    with pytest.raises(InvalidConfig, match=r"evaluate.first_trial=19: must be at least train.pick_trials \(20\)"):
         validate_config(compose(["+model=mamba_paper", "pick=validation", "evaluate.split=validation",
-                                 "evaluate.first_trial=9"]), {"model": "mamba_paper"})
+                                 "evaluate.first_trial=19"]), {"model": "mamba_paper"})
     validate_config(compose(["+model=mamba_paper", "pick=validation", "evaluate.split=validation",
-                             "evaluate.first_trial=10"]), {"model": "mamba_paper"})
+                             "evaluate.first_trial=20"]), {"model": "mamba_paper"})
     validate_config(compose(["+model=mamba_paper", "pick=validation"]), {"model": "mamba_paper"})  # test trials
 
 

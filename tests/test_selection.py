@@ -94,7 +94,7 @@ def test_a_pick_competes_in_the_paper_mamba_choice_on_trials_after_its_own():
     they are judged on the validation trials after the pick's, and the study runs them first."""
     jobs = study_jobs(compose(["+experiment=select"]).study)
     picks = [j for j in jobs if j.name.startswith("mamba_paper_pick-")]
-    assert len(picks) == 6 and all({"pick=validation", "evaluate.first_trial=10"} <= set(j.overrides) for j in picks)
+    assert len(picks) == 6 and all({"pick=validation", "evaluate.first_trial=20"} <= set(j.overrides) for j in picks)
     assert [j.name for j in jobs[:6]] == [j.name for j in picks]  # the longest, first
 
 

@@ -9,7 +9,7 @@
 #   motion_chunk, motion_loop, motion_chunk_refit, motion_chunk_refit_arm) on the paper's fixed scene
 #   (scene=fixed), where the paper's figures stand, and (block mamba_paper_pick, in the same choice)
 #   the pick by validation trials (pick=validation, conf/pick) with the arm refit, judged on the
-#   validation trials after the pick's own (evaluate.first_trial=10); both at the three training
+#   validation trials after the pick's own (evaluate.first_trial=20); both at the three training
 #   seeds the goal names (successes summed over them): its choice becomes +model=mamba_paper's default;
 # - bi_act: the whole-episode Transformer with absolute chunked targets and ensembling (Bi-ACT's
 #   policy, proprioceptive), over width, dropout and the chunk (10, 20 periods).
@@ -62,7 +62,7 @@ study:
       base: [+model=mamba_paper, window=w20, scene=fixed, pick=none]
       sweep: {task: [cup_placing, case_loading], objective: [absolute, motion, motion_chunk, motion_loop, motion_chunk_refit, motion_chunk_refit_arm], train.seed: [0, 1, 2]}
     mamba_paper_pick:
-      base: [+model=mamba_paper, window=w20, scene=fixed, pick=validation, evaluate.first_trial=10]
+      base: [+model=mamba_paper, window=w20, scene=fixed, pick=validation, evaluate.first_trial=20]
       sweep: {task: [cup_placing, case_loading], objective: [motion_chunk_refit_arm], train.seed: [0, 1, 2]}
     mamba_effect:
       base: [+model=mamba_paper, window=w20, objective=absolute, pick=none]
