@@ -36,19 +36,20 @@ STAGES = "stages=[train,evaluate_offline,evaluate_online]"
 TARGET = "<= 0.5"
 
 
-def _job(root: Path, work: Path, tag: str, overrides: list[str], stages: str) -> tuple[float, float]:
-    """One app process on the code at `root`; (core s, wall s) of it and its children."""
-    env = {**os.environ, "PYTHONPATH": str(root), "SSM_IMITATION_DATA": str(work / f"demos_{tag}"),
+def _job(root: Path, work: Path, demos: str, overrides: list[str], stages: str) -> tuple[float, float]:
+    """One app process on the code at `root` with the demonstration set `demos` (a tag); (core s,
+    wall s) of it and its children."""
+    env = {**os.environ, "PYTHONPATH": str(root), "SSM_IMITATION_DATA": str(work / f"demos_{demos}"),
            "TQDM_DISABLE": "1"}
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     out = subprocess.run([sys.executable, "-m", "ssm_imitation", *overrides, stages,
-                          f"hydra.run.dir={work / f'run_{tag}_{time.time_ns()}'}"],
+                          f"hydra.run.dir={work / f'run_{demos}_{time.time_ns()}'}"],
                          cwd=root, env=env, capture_output=True, text=True)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if out.returncode != 0:
-        raise SystemExit(f"the {tag} run failed ({out.returncode}):\n{out.stderr[-3000:]}")
+        raise SystemExit(f"the {demos} run failed ({out.returncode}):\n{out.stderr[-3000:]}")
     return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime), wall
 
 
@@ -60,17 +61,19 @@ def main() -> None:
     args = p.parse_args()
     old = tree(args.before)
     after = [*RUN, "objective=absolute", *args.overrides]
-    sides = {"before": (old, [*RUN, *args.overrides]), "after": (ROOT, after),
-             "study": (ROOT, [*after, "figures=false"])}
+    sides = {"before": (old, "before", [*RUN, *args.overrides]), "after": (ROOT, "after", after),
+             "study": (ROOT, "after", [*after, "figures=false"])}  # tag: (tree, its demo set's tag, overrides)
     with tempfile.TemporaryDirectory(prefix="table2_run_") as tmp:
         work = Path(tmp)
-        for tag in ("before", "after"):  # the demonstration sets, untimed (one per tree)
-            root, overrides = sides[tag]
-            _job(root, work, tag, overrides, "stages=[collect]")
+        trees: dict[str, tuple[Path, list[str]]] = {}
+        for root, demos, overrides in sides.values():
+            trees.setdefault(demos, (root, overrides))
+        for demos, (root, overrides) in trees.items():  # one demonstration set per tree, untimed
+            _job(root, work, demos, overrides, "stages=[collect]")
         times: dict[str, list[tuple[float, float]]] = {tag: [] for tag in sides}
         for _ in range(args.repeats):
-            for tag, (root, overrides) in sides.items():
-                times[tag].append(_job(root, work, "before" if tag == "before" else "after", overrides, STAGES))
+            for tag, (root, demos, overrides) in sides.items():
+                times[tag].append(_job(root, work, demos, overrides, STAGES))
                 core, wall = times[tag][-1]
                 print(f"{tag:6s} core {core:6.1f} s  wall {wall:6.1f} s", flush=True)
     med = {tag: sorted(v)[len(v) // 2] for tag, v in times.items()}
