@@ -28,7 +28,9 @@ from ssm_imitation.evaluate.metrics import (
     trajectory_error,
     wilson_interval,
 )
-from ssm_imitation.evaluate.online import evaluate_online, run_trials, summarize, trial_record, trial_seeds
+from ssm_imitation.evaluate.online import (
+    evaluate_online, run_trials, success_by_misalignment, summarize, trial_record, trial_seeds,
+)
 from ssm_imitation.evaluate.online_report import (
     details_table,
     success_table,
@@ -265,6 +267,23 @@ def test_records_round_trip_and_details_table(tmp_path):
                "failures": failure_tally([None, "dropped"]), "tracking_rms": 0.015}
     table = details_table(summary)
     assert "1/2 (95% Wilson 0.09-0.91)" in table and "dropped 1" in table and "0.015" in table
+
+
+def test_success_by_misalignment_splits_the_trials_in_thirds_least_misaligned_first():
+    """A policy that succeeds only where the scene is aligned shows it in the first third, whatever
+    the trials' order; without a scene or a success criterion there is no split."""
+    mis = [30.0, 1.0, 12.0, 2.0, 25.0, 8.0, 0.5]  # mm, trials 0..6
+    recs = [{"success": m < 5.0, "misalignment_mm": m} for m in mis]
+    assert success_by_misalignment(recs) == [[3, 3], [0, 2], [0, 2]]
+    feels = [{"success": True, "misalignment_mm": m} for m in mis]
+    assert success_by_misalignment(feels) == [[3, 3], [2, 2], [2, 2]]
+    assert success_by_misalignment(recs[:2]) is None  # fewer trials than thirds
+    assert success_by_misalignment([{**r, "misalignment_mm": None} for r in recs]) is None
+    assert success_by_misalignment([{**r, "success": None} for r in recs]) is None
+    table = details_table({"successes": 3, "trials": 7, "success_ci95": wilson_interval(3, 7),
+                           "failures": failure_tally([None] * 3 + ["tipped"] * 4),
+                           "success_by_misalignment": success_by_misalignment(recs)})
+    assert "| success in the thirds of the trials by the scene's misalignment, least to most | 3/3, 0/2, 0/2 |" in table
 
 
 # ---------------------------------------------------------------- rollouts in the task env
@@ -541,6 +560,7 @@ def test_stage_writes_table_records_and_figure(tmp_path, home):
     records = json.loads((out / "trials.json").read_text())
     assert [r["seed"] for r in records] == _seeds(cfg) and [r["steps"] for r in records] == [10] * 3
     assert summary["successes"] is None and summary["label"] == "Constant (w=20, LPF 0.3 s)"
+    assert summary["success_by_misalignment"] is None  # no success criterion, no scene
     assert all(r["cycles"] == 0 and r["stops_after_two"] is False for r in records)  # it never moved
     assert summary["trajectory_rms"] > 0.05 and summary["demo_hf_share_reference"] < 0.01
     assert "| Constant (w=20, LPF 0.3 s) | -/3 |" in (out / "table.md").read_text()

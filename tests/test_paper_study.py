@@ -129,3 +129,24 @@ def test_the_pace_of_a_row_pools_its_seeds_and_skips_trials_that_never_reached_a
     assert list(pace) == ["reached", "grasped", "released"]  # the phases' order, not alphabetical
     assert pace == {"reached": (4.5, 3), "grasped": (5.0, 2), "released": (9.0, 1)}
     assert _pace([StudyRun("none", tmp_path / "none", (), {}, {})]) == {}  # a run without trials
+
+
+def test_the_misalignment_table_pools_a_rows_seeds_and_skips_runs_without_the_record(tmp_path):
+    from ssm_imitation.report.paper import Report, _by_misalignment, _misaligned
+    from ssm_imitation.report.study_runs import StudyRun
+
+    def run(seed, parts, row="replay_mean"):
+        online = {"successes": sum(k for k, _ in parts or []), "trials": 20}
+        if parts is not None:
+            online["success_by_misalignment"] = parts
+        return StudyRun(f"t2-{seed}", tmp_path, (f"+experiment/table2_row={row}",),
+                        {"task": {"name": "case_loading"}, "train": {"seed": seed}}, {"online": online})
+
+    seeds = [run(0, [[5, 7], [1, 7], [0, 6]]), run(1, [[6, 7], [2, 7], [1, 6]])]
+    assert _misaligned(seeds) == [[11, 14], [3, 14], [1, 12]]
+    assert _misaligned(seeds + [run(2, None)]) is None  # a run recorded before the split
+    rep = Report(tmp_path)
+    _by_misalignment(rep, seeds, ["replay_mean"], ["case_loading", "cup_placing"])
+    text = "\n".join(rep.lines)
+    assert "| blind replay of the mean demonstration | case loading | 11/14 | 3/14 | 1/12 |" in text
+    assert "cup placing" not in text.split("| model |")[1]  # a task without runs has no row

@@ -7,7 +7,8 @@ import pytest
 
 from ssm_imitation.config import compose
 from ssm_imitation.envs import make_env
-from ssm_imitation.envs.scene import sample_scene, scene_ranges
+from ssm_imitation.envs.scene import Scene, sample_scene, scene_ranges
+from ssm_imitation.evaluate.online import scene_fields
 
 
 def test_a_scene_is_reproducible_from_its_seed():
@@ -18,6 +19,18 @@ def test_a_scene_is_reproducible_from_its_seed():
     r = scene_ranges(cfg)
     assert all(abs(o) <= h for o, h in zip(a.object_offset, r["object_offset_m"]))
     assert r["target_height_m"][0] <= a.target_height <= r["target_height_m"][1]
+
+
+def test_the_misalignment_is_the_targets_offset_from_the_carried_object():
+    """The box 12 mm along its length one way and the case 8 mm the other: the box arrives 20 mm
+    from the case's centre; offsets that move both alike leave it aligned; the larger axis counts."""
+    scene = Scene((0.012, 0.002), (-0.008, 0.0), 0.0, 1.0, 1.0)
+    assert scene.misalignment() == pytest.approx(0.020)
+    assert Scene((0.01, -0.03), (0.01, -0.03), 0.0, 1.0, 1.0).misalignment() == 0.0
+    assert Scene((0.0, 0.0), (0.004, -0.05), 0.0, 1.0, 1.0).misalignment() == pytest.approx(0.05)
+    fields = scene_fields(scene.as_dict())  # the trial record's field, in mm
+    assert fields["misalignment_mm"] == pytest.approx(20.0) and fields["target_dx_mm"] == pytest.approx(-8.0)
+    assert scene_fields(None)["misalignment_mm"] is None
 
 
 @pytest.mark.parametrize("task", ["cup_placing", "case_loading"])

@@ -37,6 +37,12 @@ class Scene:
         """Plain JSON data (episode info, trial records)."""
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
 
+    def misalignment(self) -> float:
+        """How far (m) the target lies from where a motion aimed at the nominal places brings the
+        object, held as it was met: the larger of |x| and |y| of the target's offset less the
+        object's. Past the clearance (case loading: 5 mm a side) such a motion meets a wall or rim."""
+        return float(max(abs(t - o) for t, o in zip(self.target_offset, self.object_offset)))
+
 
 def scene_ranges(cfg: Mapping | None) -> dict:
     """The task's scene section with every field (missing ones nominal), checked: a ValueError names

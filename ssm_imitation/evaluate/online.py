@@ -44,6 +44,7 @@ from ssm_imitation.evaluate.online_report import (
     write_video,
 )
 from ssm_imitation.envs.detect import PHASES
+from ssm_imitation.envs.scene import Scene
 from ssm_imitation.evaluate.envelope import Envelope, channel_names
 from ssm_imitation.evaluate.control_pc import LINK_LOST, LinkPolicy, link_key, local_server, parse_address, rollout
 from ssm_imitation.keys import ACTION, DONE, FOLLOWER, LEADER, N_AXES, NEXT, OBJECTS, OBSERVATION, POS
@@ -213,18 +214,35 @@ def trial_record(trial: Trial, dt: float, cutoff_hz: float, demos_pos: list[np.n
 
 
 SCENE_FIELDS = ("object_dx_mm", "object_dy_mm", "target_dx_mm", "target_dy_mm", "target_height_mm", "mass_scale",
-                "friction_scale")
+                "friction_scale", "misalignment_mm")
 
 
 def scene_fields(scene: dict | None) -> dict:
     """A trial's scene draw (`Scene.as_dict`) as record fields: the object's and the target's
     offsets from their places (mm, table x/y), the target pad's height (mm), the mass and friction
-    factors; None where the trial drew no scene."""
+    factors, and the target's misalignment (mm, `Scene.misalignment`); None where the trial drew no scene."""
     if scene is None:
         return dict.fromkeys(SCENE_FIELDS)
     (ox, oy), (tx, ty) = scene["object_offset"], scene["target_offset"]
     return dict(zip(SCENE_FIELDS, (1e3 * ox, 1e3 * oy, 1e3 * tx, 1e3 * ty, 1e3 * scene["target_height"],
-                                   scene["mass_scale"], scene["friction_scale"])))
+                                   scene["mass_scale"], scene["friction_scale"], 1e3 * Scene(**scene).misalignment())))
+
+
+MISALIGNMENT_PARTS = 3  # the trials' thirds by misalignment, as the reports split them
+
+
+def success_by_misalignment(records: list[dict], parts: int = MISALIGNMENT_PARTS) -> list[list[int]] | None:
+    """[successes, trials] in each of `parts` near-equal groups of the trials ordered by their
+    scene's misalignment, least first (ties in trial order); None without a success criterion, a
+    scene, or at least `parts` trials. Runs of one `seed` draw the same scenes in the same trials,
+    so the groups hold the same trials in each: a policy that feels nothing succeeds where the
+    scene matches the motion it replays (mostly one group), one that feels its way in every group."""
+    judged = [r for r in records if r["success"] is not None and r.get("misalignment_mm") is not None]
+    if len(judged) < parts or len(judged) < len(records):
+        return None
+    ordered = sorted(judged, key=lambda r: float(r["misalignment_mm"]))
+    return [[int(sum(bool(r["success"]) for r in group)), len(group)]
+            for group in np.array_split(np.array(ordered, dtype=object), parts)]
 
 
 LINK_FIELDS = ("rtt_p50_ms", "rtt_p99_ms", "rtt_max_ms", "replies", "misses", "stopped", "held")  # None in-process
@@ -255,6 +273,7 @@ def summarize(records: list[dict], cutoff_hz: float) -> dict:
            "failures": M.failure_tally([r["failure_kind"] for r in records]), "hf_cutoff_hz": cutoff_hz}
     placements = [r["placement_mm"] for r in records if r["placement_mm"] is not None]
     out["placement_mm_max"] = max(placements) if placements else None
+    out["success_by_misalignment"] = success_by_misalignment(records)
     objects = any(r["placement_mm"] is not None for r in records)  # an object task
     out["phases"] = phase_tally([r["phase"] for r in records]) if objects else {}
     exits = [r for r in records if r["left_envelope_s"] is not None]

@@ -78,6 +78,9 @@ def details_table(summary: dict) -> str:
     rows = [("success", rate), ("failures", ", ".join(f"{k} {summary['failures'][k]}" for k in FAILURE_KINDS))]
     if summary.get("phases"):
         rows.append(("furthest phase reached (trials)", ", ".join(f"{k} {v}" for k, v in summary["phases"].items() if v)))
+    if summary.get("success_by_misalignment"):
+        rows.append(("success in the thirds of the trials by the scene's misalignment, least to most",
+                     ", ".join(f"{k}/{n}" for k, n in summary["success_by_misalignment"])))
     if summary.get("stability"):
         st = summary["stability"]
         if st.get("spectral_radius_median") is not None:

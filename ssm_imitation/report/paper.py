@@ -52,6 +52,7 @@ TABLE2_LABELS = {**{k: v["label"] for k, v in PAPER["table2"]["rows"].items()},
 PAPER_ROW = {"mamba_selected": "mamba_w20", "mamba_w20_absolute": "mamba_w20",
              "transformer_full_selected": "transformer_full_lpf", "transformer_w20_selected": "transformer_w20_lpf"}
 SCENES = {"varied": "the default varied scene (it needs feedback)", "fixed": "the paper's fixed scene"}
+FEEDBACK_SCENES = ("varied",)  # the scenes a blind motion cannot meet: Table II splits their trials by misalignment
 VERDICTS = ("agrees", "does not agree")
 
 
@@ -179,6 +180,30 @@ def _pace(rs: list[StudyRun]) -> dict[str, tuple[float, int] | None]:
     return {p: (float(np.median(ts)), len(ts)) if ts else None for p, ts in times.items()}
 
 
+def _misaligned(rs: list[StudyRun]) -> list[list[int]] | None:
+    """[successes, trials] per third of the trials by the scene's misalignment (least first), summed
+    over the runs `rs`; None where a run recorded none (runs from before the record)."""
+    parts = [r.metrics["online"].get("success_by_misalignment") for r in rs]
+    if not parts or any(p is None or len(p) != len(parts[0]) for p in parts):
+        return None
+    return [[sum(p[i][0] for p in parts), sum(p[i][1] for p in parts)] for i in range(len(parts[0]))]
+
+
+def _by_misalignment(rep: Report, runs: list[StudyRun], rows: list[str], tasks: list[str]) -> None:
+    cells = {(row, t): _misaligned(_online(runs, row, t)) for row in rows for t in tasks}
+    if not any(cells.values()):
+        return
+    rep.add("", "Success by the scene's misalignment (pooled over seeds): each run's test trials in thirds by how "
+            "far the target lies from where a motion aimed at the nominal places brings the object (the larger "
+            "of the x and y offsets, `misalignment_mm` in `online/trials.csv`); every run draws the same scenes. "
+            "A policy that feels nothing succeeds where the scene matches the motion it replays, mostly in one "
+            "third (the least misaligned for the mean motion); one that uses the feedback succeeds in every third.",
+            "", "| model | task | least misaligned third | middle third | most misaligned third |", "|---|---|---|---|---|")
+    for (row, t), parts in cells.items():
+        if parts:
+            rep.add(f"| {TABLE2_LABELS[row]} | {TASK_TITLES[t]} | " + " | ".join(f"{k}/{n}" for k, n in parts) + " |")
+
+
 def scene_of(r: StudyRun) -> str:
     """The scene option a run was trialled on (runs recorded before the scene group: varied)."""
     return (r.config.get("scene") or {}).get("name", "varied")
@@ -238,6 +263,8 @@ def table2_scene(rep: Report, runs: list[StudyRun], scene: str) -> None:
                          for m in ("radius", "angle", "torque")]
                 rep.add(f"| {TABLE2_LABELS[row]} | {TASK_TITLES[t]} | {_tally(rs, 'failures')} | {_tally(rs, 'phases')} "
                         f"| " + " | ".join(cells) + " |")
+    if scene in FEEDBACK_SCENES:
+        _by_misalignment(rep, runs, rows, t2["tasks"])
     pace = {(row, t): _pace(_online(runs, row, t)) for row in rows for t in t2["tasks"]}
     phases = list(dict.fromkeys(p for times in pace.values() for p in times))
     if phases:
