@@ -361,14 +361,16 @@ def test_constant_policy_holds_still_and_times_out(home):
 
 def test_a_command_outside_the_robot_is_held_counted_and_recorded(home):
     """In process the controller holds an action to the joint ranges and torque limits: a command
-    5 rad and 50 N*m outside moves the arm exactly as the held command does (bit for bit), each
-    such period is counted in the trial, and a command inside is never counted."""
+    5 rad and 50 N*m outside, and one infinite (a diverging model's float32 overflow), moves the arm
+    exactly as the held command does (bit for bit), each such period is counted in the trial, the
+    trial records the command as held (its metrics finite), and a command inside is never counted."""
     from ssm_imitation.robot.limits import reference_envelope
 
-    cfg = _cfg("task.max_duration=0.5")
+    cfg = _cfg("task.max_duration=1.0")
     low, high = reference_envelope()
     outside = home.clone()
     outside[0], outside[9] = float(high[0]) + 5.0, float(low[9]) - 50.0  # joint 1 angle, joint 2 torque
+    outside[2] = float("inf")  # joint 3 angle
     held = torch.as_tensor(np.clip(outside.double().numpy(), low, high), dtype=torch.float32)
     policy = make_policy(Constant(outside))
     env, subs = _eval_env(cfg, policy, 0.1)
@@ -377,14 +379,16 @@ def test_a_command_outside_the_robot_is_held_counted_and_recorded(home):
         (tame,) = run_trials(env, subs, make_policy(Constant(held)), _seeds(cfg))
     finally:
         env.close()
-    assert wild.held_commands == len(wild.reference) == 5 and tame.held_commands == 0
+    assert wild.held_commands == len(wild.reference) == 10 and tame.held_commands == 0
     np.testing.assert_array_equal(wild.follower, tame.follower)  # held, not refused: the same motion
+    np.testing.assert_array_equal(wild.reference, tame.reference)  # recorded as held
     assert np.abs(wild.follower[-1] - home[:8].numpy()).max() > 0.05  # the held command moved the arm
     records = [trial_record(t, 0.1, 2.0, None, None) for t in (wild, tame)]
-    assert [r["held_commands"] for r in records] == [5, 0] and [r["link_held"] for r in records] == [None, None]
+    assert [r["held_commands"] for r in records] == [10, 0] and [r["link_held"] for r in records] == [None, None]
+    assert all(math.isfinite(r[k]) for r in records for k in ("jerk_reference", "hf_rms_reference", "tracking_rms"))
     summary = summarize(records, 2.0)
-    assert summary["held_commands"] == 5 and summary["trials_with_held_commands"] == 1
-    assert "| commands held to the robot's joint ranges and torque limits | 5 (in 1 trials) |" in details_table(summary)
+    assert summary["held_commands"] == 10 and summary["trials_with_held_commands"] == 1
+    assert "| commands held to the robot's joint ranges and torque limits | 10 (in 1 trials) |" in details_table(summary)
 
 
 def test_trial_placements_are_within_5_mm_and_differ(home):

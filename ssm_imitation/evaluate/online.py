@@ -94,7 +94,8 @@ def _frame(task_env, camera: str, size: tuple[int, int] = (320, 240)) -> np.ndar
 
 @dataclass
 class Trial:
-    """One closed-loop trial: commands [T, 16] and the follower angles after each [T, 8] (rad)."""
+    """One closed-loop trial: commands [T, 16] as the robot got them (held to its joint ranges and
+    torque limits, as the controller holds them) and the follower angles after each [T, 8] (rad)."""
 
     index: int
     seed: int
@@ -144,8 +145,8 @@ def run_trials(env, subs: Sequence, policy: TensorDictModuleBase, seeds: list[in
     if frames is not None:  # rollout calls back after every step but the last
         frames.append(_frame(subs[0], camera))
     spec = env.action_spec
-    low = spec.low.reshape(-1, 2 * N_AXES)[0, M.ARM].double().numpy()  # joint ranges (rad)
-    high = spec.high.reshape(-1, 2 * N_AXES)[0, M.ARM].double().numpy()
+    lo, hi = spec.low.reshape(-1, 2 * N_AXES)[0], spec.high.reshape(-1, 2 * N_AXES)[0]  # the robot's envelope
+    low, high = lo[M.ARM].double().numpy(), hi[M.ARM].double().numpy()  # joint ranges (rad)
     trials = []
     for i, (sub, s) in enumerate(zip(subs, seeds)):
         d = data[i]
@@ -166,7 +167,8 @@ def run_trials(env, subs: Sequence, policy: TensorDictModuleBase, seeds: list[in
         offsets = [float(np.linalg.norm(d[OBJECTS, name][0, :2].double().numpy() - nominal[name][:2])) * 1e3
                    for name in sub.object_poses() if name in nominal]
         trials.append(Trial(
-            index=first_index + i, seed=int(s), reference=d[ACTION][:n].double().numpy(), follower=follower,
+            index=first_index + i, seed=int(s), reference=torch.clamp(d[ACTION][:n], lo, hi).double().numpy(),
+            follower=follower,
             success=success, failure_kind=failure_kind, saturated=bool(sub.saturated),
             at_joint_limit=bool(((arm < low + JOINT_LIMIT_MARGIN) | (arm > high - JOINT_LIMIT_MARGIN)).any()),
             placement_mm=max(offsets) if offsets else None, observation=d[OBSERVATION][:n].double().numpy(),
