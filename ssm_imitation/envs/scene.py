@@ -39,7 +39,7 @@ class Scene:
 
     def misalignment(self) -> float:
         """How far (m) the target lies from where a motion aimed at the nominal places brings the
-        object, held as it was met: the larger of |x| and |y| of the target's offset less the
+        object, carried as it was grasped: the larger of |x| and |y| of the target's offset less the
         object's. Past the clearance (case loading: 5 mm a side) such a motion meets a wall or rim."""
         return float(max(abs(t - o) for t, o in zip(self.target_offset, self.object_offset)))
 

@@ -190,6 +190,7 @@ def _misaligned(rs: list[StudyRun]) -> list[list[int]] | None:
 
 
 def _by_misalignment(rep: Report, runs: list[StudyRun], rows: list[str], tasks: list[str]) -> None:
+    """The table of `_misaligned` per row and task (nothing where no run recorded the split)."""
     cells = {(row, t): _misaligned(_online(runs, row, t)) for row in rows for t in tasks}
     if not any(cells.values()):
         return
