@@ -146,7 +146,7 @@ def run_trials(env, subs: Sequence, policy: TensorDictModuleBase, seeds: list[in
         frames.append(_frame(subs[0], camera))
     spec = env.action_spec
     lo, hi = spec.low.reshape(-1, 2 * N_AXES)[0], spec.high.reshape(-1, 2 * N_AXES)[0]  # the robot's envelope
-    low, high = lo[M.ARM].double().numpy(), hi[M.ARM].double().numpy()  # joint ranges (rad)
+    arm_lo, arm_hi = lo[M.ARM].double().numpy(), hi[M.ARM].double().numpy()  # the arm's joint ranges (rad)
     trials = []
     for i, (sub, s) in enumerate(zip(subs, seeds)):
         d = data[i]
@@ -170,7 +170,7 @@ def run_trials(env, subs: Sequence, policy: TensorDictModuleBase, seeds: list[in
             index=first_index + i, seed=int(s), reference=torch.clamp(d[ACTION][:n], lo, hi).double().numpy(),
             follower=follower,
             success=success, failure_kind=failure_kind, saturated=bool(sub.saturated),
-            at_joint_limit=bool(((arm < low + JOINT_LIMIT_MARGIN) | (arm > high - JOINT_LIMIT_MARGIN)).any()),
+            at_joint_limit=bool(((arm < arm_lo + JOINT_LIMIT_MARGIN) | (arm > arm_hi - JOINT_LIMIT_MARGIN)).any()),
             placement_mm=max(offsets) if offsets else None, observation=d[OBSERVATION][:n].double().numpy(),
             phase=history.phase_reached(bool(success)) if sub.object_poses() else None,
             phase_times={**history.phase_times, **({PHASES[-1]: round(n * sub.control_period, 6)} if success else {})},
@@ -242,9 +242,8 @@ def success_by_misalignment(records: list[dict], parts: int = MISALIGNMENT_PARTS
     judged = [r for r in records if r["success"] is not None and r.get("misalignment_mm") is not None]
     if len(judged) < parts or len(judged) < len(records):
         return None
-    ordered = sorted(judged, key=lambda r: float(r["misalignment_mm"]))
-    return [[int(sum(bool(r["success"]) for r in group)), len(group)]
-            for group in np.array_split(np.array(ordered, dtype=object), parts)]
+    ok = [bool(r["success"]) for r in sorted(judged, key=lambda r: float(r["misalignment_mm"]))]
+    return [[int(g.sum()), len(g)] for g in np.array_split(np.array(ok), parts)]
 
 
 LINK_FIELDS = ("rtt_p50_ms", "rtt_p99_ms", "rtt_max_ms", "replies", "misses", "stopped", "held")  # None in-process
