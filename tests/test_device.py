@@ -12,7 +12,6 @@ from ssm_imitation.config_schema import config_problems
 from ssm_imitation.errors import ConfigError
 from ssm_imitation.keys import ACTION, IS_INIT, MAMBA_CONV, MAMBA_SSM, NEXT, OBSERVATION
 from ssm_imitation.models import Mamba
-from ssm_imitation.models.block_op import mamba_block_numba
 from ssm_imitation.models.mamba import MambaBlock
 from ssm_imitation.models.selective_scan import selective_scan, selective_scan_torch, ssm_torch
 from ssm_imitation.train.device import resolve_device
@@ -92,14 +91,19 @@ def test_mamba_torch_scan_equals_numba_scan_in_sequence_and_training():
         Mamba(scan="cuda")
 
 
-@pytest.mark.parametrize("gmlp,skips", [(False, True), (True, True), (True, False)])
-def test_the_block_as_one_numba_op_equals_its_torch_ops(gmlp, skips):
-    """The CPU block (`block_op`: projections, conv, softplus, scan, D skip, gate in one autograd op)
-    against the block in torch ops with the torch scan (float64): the output, both traces and the
+@pytest.mark.parametrize("gmlp,skips,norm", [(False, True, False), (True, True, False), (True, False, False),
+                                            (False, True, True), (False, False, True)])
+def test_the_block_as_one_numba_op_equals_its_torch_ops(gmlp, skips, norm):
+    """The CPU block (`block_op`: projections, conv, softplus, scan, D skip, gate in one autograd op;
+    the residual and the RMSNorm around it) against the block in torch ops with the torch scan (float64): the output, both traces and the
     gradients of u, the carried states and every weight, with a loss on the traces too; resets on
     a row's first step, inside a row and on the conv's taps back from a reset."""
     torch.manual_seed(3)
-    block = MambaBlock(5, 6, 3, 4, 2, gmlp, {"learn": True, "init": "constant", "value": -1.0}, skips=skips).double()
+    block = MambaBlock(5, 6, 3, 4, 2, gmlp, {"learn": True, "init": "constant", "value": -1.0}, skips=skips,
+                       norm=norm).double()
+    if norm:  # a weight that is not all ones, so that its gradient and its use are both checked
+        with torch.no_grad():
+            block.norm.weight.uniform_(0.5, 1.5)
     g = torch.Generator().manual_seed(4)
     u = torch.randn(3, 23, 5, generator=g, dtype=torch.float64)
     h0 = torch.randn(3, 6, 3, generator=g, dtype=torch.float64)
@@ -108,7 +112,7 @@ def test_the_block_as_one_numba_op_equals_its_torch_ops(gmlp, skips):
     reset[0, 0] = reset[1, 2] = reset[1, 9] = reset[2, 22] = True
     weights = [torch.randn(s, generator=g, dtype=torch.float64) for s in ((3, 23, 5), (3, 23, 6, 3), (3, 23, 6, 3))]
     outs = []
-    for run in (lambda *v: mamba_block_numba(block, *v), lambda *v: block(*v, ssm=ssm_torch)):
+    for run in (lambda *v: block(*v), lambda *v: block(*v, ssm=ssm_torch)):
         block.zero_grad()
         args = [v.clone().requires_grad_() for v in (u, h0, conv0)]
         out, hs, conv = run(args[0], reset, args[1], args[2])

@@ -18,13 +18,14 @@ from ssm_imitation.keys import ACTION, IS_INIT, NEXT, OBSERVATION
 from ssm_imitation.policy.export import example_inputs, export_step, program_info
 
 ENCODERS = [("mamba", "w20"), ("lstm", "w20"), ("transformer", "w20"), ("transformer", "full")]
+MAMBA_NORM = ("model.norm=true", "+model.skips=false")  # Mamba with its RMSNorm, without its linear paths
 STEPS, RESET_AT = 40, 25
 
 
-def _encoder(model: str, window: str, seed: int = 0):
+def _encoder(model: str, window: str, seed: int = 0, overrides: tuple[str, ...] = ()):
     torch.manual_seed(seed)
     cfg = compose([f"+model={model}", f"window={window}", "task=up_down_twice", "task.max_duration=3.0",
-                   "objective=absolute"])  # one-step commands (test_objective.py: chunks)
+                   "objective=absolute", *overrides])  # one-step commands (test_objective.py: chunks)
     enc = instantiate(cfg.model)  # the full window's Transformer holds the 30-step episode
     enc.set_normalization(torch.randn(16), torch.rand(16) + 0.5, torch.randn(16), torch.rand(16) + 0.5)
     return enc.eval()
@@ -61,9 +62,9 @@ def _inputs(batch: int):
     return obs, starts
 
 
-@pytest.mark.parametrize("model,window", ENCODERS)
-def test_exported_step_gives_the_same_actions(model, window):
-    enc = _encoder(model, window)
+@pytest.mark.parametrize("model,window,overrides", [(*e, ()) for e in ENCODERS] + [("mamba", "w20", MAMBA_NORM)])
+def test_exported_step_gives_the_same_actions(model, window, overrides):
+    enc = _encoder(model, window, overrides=overrides)
     program = export_step(enc)
     assert isinstance(program, torch.export.ExportedProgram)
     obs, starts = _inputs(1)

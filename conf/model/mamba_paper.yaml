@@ -17,6 +17,7 @@ d_state: 4         # SSM state dimension per inner channel (the paper's "SSM dim
 d_conv: 4          # causal depthwise conv kernel (steps)
 expand: 2          # d_inner = expand * d_model
 gmlp: false        # Mamba's gated branch SiLU(z) * y inside the block
+norm: false        # Mamba's RMSNorm before each block and before the head (bounds what the head sees)
 dropout: 0.25      # between the output linear layers (retention 0.75)
 dt_rank: auto      # rank of the delta projection (auto = ceil(d_model / 16))
 a_init: ${a_init}  # A initialisation and whether it is learned (conf/a_init)

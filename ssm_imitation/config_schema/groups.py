@@ -337,6 +337,7 @@ class MambaArgs(EncoderArgs):
     a_init: AInit | None
     scan: Literal["auto", "numba", "torch"] = "auto"  # sequence-mode scan; auto = numba on the CPU, torch elsewhere
     skips: bool = True  # the blocks' residual and D skip; +model.skips=false is a diagnostic without them
+    norm: bool = False  # Mamba's RMSNorm before each block and before the head
 
 
 class LSTMArgs(EncoderArgs):

@@ -92,7 +92,7 @@ class _MambaBlockOp(torch.autograd.Function):
     the conv state trace [B, T, d_inner, K-1]); the arguments as `mamba_block_numba`'s."""
 
     @staticmethod
-    def forward(ctx, u, reset, h0, conv0, w_in, conv_w, conv_b, w_x, w_dt, b_dt, a, d_skip, w_out, gmlp, skips):
+    def forward(ctx, u, reset, h0, conv0, w_in, conv_w, conv_b, w_x, w_dt, b_dt, a, d_skip, w_out, gmlp):
         nb, nt, dm = u.shape
         di, ns, k = a.shape[0], a.shape[1], conv_w.shape[-1]
         rank = w_dt.shape[1]
@@ -124,11 +124,9 @@ class _MambaBlockOp(torch.autograd.Function):
         scan(xs.numpy(), delta.numpy(), a_k.numpy(), inv_a.numpy(), bm.numpy(), cm.numpy(), h0_k.numpy(),
              reset_np, _np(d_skip), _np(gate), gmlp, y.numpy(), hs.numpy(), u.new_empty(nb, ns + 1, di).numpy())
         out = (y.view(nb * nt, di) @ w_out.T).view(nb, nt, dm)
-        if skips:
-            out = out + u
         ctx.save_for_backward(u2, xr, z, conv0_t, reset, w, c, xs, dtr, bm, cm, dtp, delta, a_k, inv_a, h0_k, gate,
                               y, hs, w_in, w_x, w_dt, d_skip, w_out)
-        ctx.flags = (gmlp, skips)
+        ctx.gmlp = gmlp
         ctx.set_materialize_grads(False)
         return out, hs.transpose(2, 3), state.transpose(2, 3)
 
@@ -136,7 +134,7 @@ class _MambaBlockOp(torch.autograd.Function):
     def backward(ctx, dout, dhs, dstate):
         (u2, xr, z, conv0_t, reset, w, c, xs, dtr, bm, cm, dtp, delta, a_k, inv_a, h0_k, gate, y, hs, w_in, w_x,
          w_dt, d_skip, w_out) = ctx.saved_tensors
-        gmlp, skips = ctx.flags
+        gmlp = ctx.gmlp
         nb, nt, di = xs.shape
         ns, dm = a_k.shape[0], u2.shape[1]
         if dout is None:
@@ -177,15 +175,14 @@ class _MambaBlockOp(torch.autograd.Function):
             dxz = torch.cat([dxz, torch.ops.aten.silu_backward(dgate, z).view(nb * nt, di)], dim=1)
         d_w_in = dxz.T @ u2
         du = (dxz @ w_in).view(nb, nt, dm)
-        if skips:
-            du = du + dout
         return (du, None, dh0_k.transpose(1, 2), dconv0_t.transpose(1, 2), d_w_in, d_w.t()[:, None, :], d_conv_b,
-                d_w_x, d_w_dt, d_b_dt, da_b.sum(0).t(), dd_b.sum(0), d_w_out, None, None)
+                d_w_x, d_w_dt, d_b_dt, da_b.sum(0).t(), dd_b.sum(0), d_w_out, None)
 
 
 def mamba_block_numba(block, u, reset, h0, conv0):
-    """`MambaBlock.forward` with the numba scan as one autograd op: u [B, T, d_model], reset [B, T]
-    bool, h0 [B, d_inner, d_state], conv0 [B, d_inner, K-1] -> (output, h trace, conv state trace)."""
+    """The branch of `MambaBlock.forward` (out_proj of the SSM, without the residual) with the numba
+    scan as one autograd op: u [B, T, d_model] (what the block's in_proj sees), reset [B, T] bool,
+    h0 [B, d_inner, d_state], conv0 [B, d_inner, K-1] -> (branch output, h trace, conv state trace)."""
     return _MambaBlockOp.apply(u, reset.to(torch.bool), h0, conv0, block.in_proj.weight, block.conv1d.weight,
                                block.conv1d.bias, block.x_proj.weight, block.dt_proj.weight, block.dt_proj.bias,
-                               block.A, block.D, block.out_proj.weight, block.gmlp, block.skips)
+                               block.A, block.D, block.out_proj.weight, block.gmlp)

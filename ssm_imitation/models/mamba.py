@@ -8,7 +8,9 @@ the selective SSM of `selective_scan` (diagonal A, input-dependent B, C and delt
 exact zero-order hold) and Mamba's D skip. With `gmlp=True` the block also has Mamba's gate
 branch: in_proj gives (x, z) and the SSM output is multiplied by SiLU(z) before out_proj.
 `skips=False` (a diagnostic) removes the residual and the D skip, the block's linear paths from
-its input to its output: what reaches the head has passed through the SSM state.
+its input to its output: what reaches the head has passed through the SSM state. `norm=True` adds
+Mamba's RMSNorm (Gu and Dao 2023): each block sees norm(u) (the residual adds to u itself) and the
+head sees norm(the last block's output), so what reaches the head is bounded whatever the input.
 
 State per block: h [d_inner, d_state] (`recurrent_state_ssm`) and the last d_conv - 1 conv
 inputs [d_inner, d_conv - 1] (`recurrent_state_conv`). In sequence mode, ("next",
@@ -40,6 +42,7 @@ from ssm_imitation.models.base import Encoder
 from ssm_imitation.models.block_op import mamba_block_numba
 from ssm_imitation.models.selective_scan import _phi, ssm_torch
 
+NORM_EPS = 1e-5  # RMSNorm's epsilon, as Mamba's
 SCANS = ("auto", "numba", "torch")  # the `scan` choices, see Mamba._scan_fn
 A_GEOMETRIC_RATIO = 0.4  # default ratio between successive fixed A entries over the state axes
 
@@ -78,10 +81,12 @@ class MambaBlock(nn.Module):
     """One residual Mamba block (see the module docstring); weights follow Mamba's layout."""
 
     def __init__(self, d_model: int, d_inner: int, d_state: int, d_conv: int, dt_rank: int, gmlp: bool,
-                 a_init: Mapping | None, dt_min: float = 1e-3, dt_max: float = 0.1, skips: bool = True):
+                 a_init: Mapping | None, dt_min: float = 1e-3, dt_max: float = 0.1, skips: bool = True,
+                 norm: bool = False):
         super().__init__()
         self.d_inner, self.d_state, self.d_conv, self.dt_rank, self.gmlp = d_inner, d_state, d_conv, dt_rank, gmlp
         self.skips = bool(skips)
+        self.norm = nn.RMSNorm(d_model, eps=NORM_EPS) if norm else None
         self.in_proj = nn.Linear(d_model, d_inner * (2 if gmlp else 1), bias=False)
         self.conv1d = nn.Conv1d(d_inner, d_inner, d_conv, groups=d_inner, bias=True)  # its weights; see _conv
         self.x_proj = nn.Linear(d_inner, dt_rank + 2 * d_state, bias=False)
@@ -134,29 +139,32 @@ class MambaBlock(nn.Module):
 
     def forward(self, u, reset, h0, conv0, ssm=None):
         """u [B, T, d_model] -> (u + block(u) [B, T, d_model] (block(u) alone without `skips`), h trace
-        [B, T, C, N], conv state [B, T, C, K-1]). `ssm` None: the whole block as one numba op (CPU,
+        [B, T, C, N], conv state [B, T, C, K-1]). `ssm` None: the block's branch as one numba op (CPU,
         `block_op.mamba_block_numba`); `ssm_torch`: in torch ops (any device, torch.export)."""
+        v = u if self.norm is None else self.norm(u)
         if ssm is None:
-            return mamba_block_numba(self, u, reset, h0, conv0)
-        xz = self.in_proj(u)
-        x, z = (xz.chunk(2, dim=-1) if self.gmlp else (xz, None))
-        x, conv_next = self._conv(x, reset, conv0)
-        dt, b, c = self.x_proj(x).split([self.dt_rank, self.d_state, self.d_state], dim=-1)
-        y, hs = ssm(x, self.dt_proj(dt), self.A, b, c, h0, reset, self.D, z)
-        out = self.out_proj(y)
+            out, hs, conv_next = mamba_block_numba(self, v, reset, h0, conv0)
+        else:
+            xz = self.in_proj(v)
+            x, z = (xz.chunk(2, dim=-1) if self.gmlp else (xz, None))
+            x, conv_next = self._conv(x, reset, conv0)
+            dt, b, c = self.x_proj(x).split([self.dt_rank, self.d_state, self.d_state], dim=-1)
+            y, hs = ssm(x, self.dt_proj(dt), self.A, b, c, h0, reset, self.D, z)
+            out = self.out_proj(y)
         return (u + out if self.skips else out), hs, conv_next
 
 
 class Mamba(Encoder):
     """Mamba motion encoder; kwargs are conf/model/mamba.yaml (dims, `gmlp`, `dropout`, `a_init`, `scan`:
-    the selective scan of sequence mode, see `_scan_fn`; `skips`: the blocks' residual and D skip)."""
+    the selective scan of sequence mode, see `_scan_fn`; `skips`: the blocks' residual and D skip;
+    `norm`: Mamba's RMSNorm before each block and before the head)."""
 
     carries_state = True
 
     def __init__(self, obs_dim: int = 16, act_dim: int = 16, d_model: int = 16, n_blocks: int = 1, d_state: int = 4,
                  d_conv: int = 4, expand: int = 2, gmlp: bool = False, dropout: float = 0.25,
                  a_init: Mapping | None = None, dt_rank: int | str = "auto", scan: str = "auto", skips: bool = True,
-                 chunk: int = 1, ensemble_decay: float = 0.0):
+                 chunk: int = 1, ensemble_decay: float = 0.0, norm: bool = False):
         if scan not in SCANS:
             raise ValueError(f"scan must be one of {', '.join(SCANS)}, got {scan!r}")
         if min(d_model, n_blocks, d_state, d_conv, expand) < 1:
@@ -168,7 +176,8 @@ class Mamba(Encoder):
         rank = math.ceil(d_model / 16) if dt_rank == "auto" else int(dt_rank)
         self.inp = nn.Linear(self.obs_dim, d_model)
         self.blocks = nn.ModuleList(MambaBlock(d_model, self.d_inner, self.d_state, self.d_conv, rank, bool(gmlp),
-                                               a_init, skips=skips) for _ in range(self.n_blocks))
+                                               a_init, skips=skips, norm=norm) for _ in range(self.n_blocks))
+        self.norm_f = nn.RMSNorm(d_model, eps=NORM_EPS) if norm else nn.Identity()
         self.head = nn.Sequential(nn.Linear(d_model, d_model), nn.Dropout(dropout), nn.Linear(d_model, d_model),
                                   nn.Dropout(dropout), nn.Linear(d_model, self.out_dim))
         self._ssm_shape = torch.Size((self.n_blocks, self.d_inner, self.d_state))
@@ -198,8 +207,8 @@ class Mamba(Encoder):
             hs.append(h)
             convs.append(c)
         if self.n_blocks == 1:  # a view: no copy of the traces (the training step reads their last step only)
-            return self.head(u), {MAMBA_SSM: hs[0].unsqueeze(2), MAMBA_CONV: convs[0].unsqueeze(2)}
-        return self.head(u), {MAMBA_SSM: torch.stack(hs, 2), MAMBA_CONV: torch.stack(convs, 2)}
+            return self.head(self.norm_f(u)), {MAMBA_SSM: hs[0].unsqueeze(2), MAMBA_CONV: convs[0].unsqueeze(2)}
+        return self.head(self.norm_f(u)), {MAMBA_SSM: torch.stack(hs, 2), MAMBA_CONV: torch.stack(convs, 2)}
 
     def export_step(self, x, reset, state):
         """Step mode in plain torch (the torch scan, no numba): what `torch.export` traces."""
@@ -266,12 +275,16 @@ class Mamba(Encoder):
                 lambda b: b.in_proj.weight, lambda b: b.conv1d.weight[:, 0, :], lambda b: b.conv1d.bias,
                 lambda b: b.x_proj.weight, lambda b: b.dt_proj.weight, lambda b: b.dt_proj.bias,
                 lambda b: b.A_log if learned else b.A_fixed, lambda b: b.D, lambda b: b.out_proj.weight)]
+            normed = blocks[0].norm is not None
+            ones = np.ones(self.inp.out_features, dtype=v(self.inp.weight).dtype)
+            norms = (tuple(v(b.norm.weight) if normed else ones for b in blocks),
+                     v(self.norm_f.weight) if normed else ones)
             norm = tuple(v(t) for t in (self.obs_mean, self.obs_std, self.obs_clip.reshape(1), self.act_mean,
                                         self.act_std, self.act_lo, self.act_hi, self.act_base))
             head = tuple(v(t) for m in self.head if isinstance(m, nn.Linear) for t in (m.weight, m.bias))
             self._np_cache = (self.float_dtype, norm[0].dtype, norm, bool(self.act_base.any()), v(self.inp.weight),
                               v(self.inp.bias), *per_block, learned, bool(blocks[0].gmlp),
-                              1.0 if blocks[0].skips else 0.0, head)
+                              1.0 if blocks[0].skips else 0.0, normed, *norms, head)
         return self._np_cache
 
     def _apply(self, fn, *args, **kwargs):
@@ -297,7 +310,7 @@ def _array(value: torch.Tensor, shape: tuple, dtype: torch.dtype) -> np.ndarray:
 
 @numba.njit(cache=True)
 def _fused_step(obs, reset, h_in, c_in, norm, has_base, inp_w, inp_b, in_w, conv_w, conv_b, x_w, dt_w, dt_b, a_raw,
-                d_skip, out_w, a_learned, gmlp, residual, head, act, h_out, c_out):
+                d_skip, out_w, a_learned, gmlp, residual, normed, norm_w, norm_f_w, head, act, h_out, c_out):
     """One eval step of `Mamba` for every batch row, the physical observation to the physical action.
 
     obs [B, obs] physical; reset [B] bool; h_in / h_out [B, n_blocks, d_inner, d_state]; c_in / c_out
@@ -305,7 +318,8 @@ def _fused_step(obs, reset, h_in, c_in, norm, has_base, inp_w, inp_b, in_w, conv
     chunk rows then channels). `norm`: obs_mean, obs_std, obs_clip [1], act_mean, act_std [chunk * act],
     act_lo, act_hi [act], act_base [act, obs] (added to every chunk row where `has_base`). The
     per-block arguments are tuples over the blocks (A as A_log when `a_learned`); `residual`: 1.0
-    with the blocks' residual, 0.0 without; `head`: 3 x (weight, bias). The normalisation and the
+    with the blocks' residual, 0.0 without; where `normed`, RMSNorm with the weights `norm_w` (a tuple
+    over the blocks) before each block and `norm_f_w` before the head; `head`: 3 x (weight, bias). The normalisation and the
     bounds are `Encoder`'s ops in the model's dtype; the layers (and the base) accumulate in float64.
     """
     obs_mean, obs_std, obs_clip, act_mean, act_std, act_lo, act_hi, act_base = norm
@@ -318,6 +332,7 @@ def _fused_step(obs, reset, h_in, c_in, norm, has_base, inp_w, inp_b, in_w, conv
     rank = dt_w[0].shape[1]
     xn = np.empty(obs.shape[1], dtype=obs.dtype)
     u = np.empty(d_model)
+    un = np.empty(d_model)  # what a block's in_proj and the head see: u, or RMSNorm(u) where `normed`
     xz = np.empty(in_w[0].shape[0])
     xs = np.empty(nd)
     dbc = np.empty(x_w[0].shape[0])
@@ -334,10 +349,11 @@ def _fused_step(obs, reset, h_in, c_in, norm, has_base, inp_w, inp_b, in_w, conv
         for i in range(len(in_w)):
             iw, cw, cb, xw, dw, db, ar, dsk, ow = (in_w[i], conv_w[i], conv_b[i], x_w[i], dt_w[i], dt_b[i], a_raw[i],
                                                    d_skip[i], out_w[i])
+            _rms_norm(u, norm_w[i], normed, un)
             for e in range(iw.shape[0]):
                 acc = 0.0
                 for j in range(d_model):
-                    acc += iw[e, j] * u[j]
+                    acc += iw[e, j] * un[j]
                 xz[e] = acc
             for d in range(nd):  # causal conv over (state, new input), then SiLU
                 acc = cb[d] + cw[d, k - 1] * xz[d]
@@ -375,7 +391,8 @@ def _fused_step(obs, reset, h_in, c_in, norm, has_base, inp_w, inp_b, in_w, conv
                 for d in range(nd):
                     acc += ow[j, d] * y[d]
                 u[j] = residual * u[j] + acc
-        _dense(w1, b1, u, v1)
+        _rms_norm(u, norm_f_w, normed, un)
+        _dense(w1, b1, un, v1)
         _dense(w2, b2, v1, v2)
         for o in range(act.shape[1]):  # the head's last layer in the model's dtype, then denormalize_action
             acc = 0.0
@@ -390,6 +407,21 @@ def _fused_step(obs, reset, h_in, c_in, norm, has_base, inp_w, inp_b, in_w, conv
                     s += act_base[r, j] * obs[b, j]
                 act[b, o] = act[b, o] + s
             act[b, o] = max(min(act[b, o], act_hi[r]), act_lo[r])
+
+
+@numba.njit(inline="always", cache=True)
+def _rms_norm(x, weight, normed, out):
+    """out = x / sqrt(mean(x**2) + NORM_EPS) * weight where `normed`, else x (float64)."""
+    if normed:
+        ms = 0.0
+        for j in range(x.shape[0]):
+            ms += x[j] * x[j]
+        r = 1.0 / math.sqrt(ms / x.shape[0] + NORM_EPS)
+        for j in range(x.shape[0]):
+            out[j] = x[j] * r * weight[j]
+    else:
+        for j in range(x.shape[0]):
+            out[j] = x[j]
 
 
 @numba.njit(inline="always", cache=True)
