@@ -6,6 +6,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 from torchrl.modules import set_recurrent_mode
+from norm_weights import with_random_norm_weights
 
 from ssm_imitation.config import compose
 from ssm_imitation.config_schema import config_problems
@@ -95,15 +96,13 @@ def test_mamba_torch_scan_equals_numba_scan_in_sequence_and_training():
                                             (False, True, True), (False, False, True)])
 def test_the_block_as_one_numba_op_equals_its_torch_ops(gmlp, skips, norm):
     """The CPU block (`block_op`: projections, conv, softplus, scan, D skip, gate in one autograd op;
-    the residual and the RMSNorm around it) against the block in torch ops with the torch scan (float64): the output, both traces and the
-    gradients of u, the carried states and every weight, with a loss on the traces too; resets on
-    a row's first step, inside a row and on the conv's taps back from a reset."""
+    the residual and the RMSNorm around it) against the block in torch ops with the torch scan
+    (float64): the output, both traces and the gradients of u, the carried states and every weight
+    (RMSNorm weights not all ones), with a loss on the traces too; resets on a row's first step,
+    inside a row and on the conv's taps back from a reset."""
     torch.manual_seed(3)
-    block = MambaBlock(5, 6, 3, 4, 2, gmlp, {"learn": True, "init": "constant", "value": -1.0}, skips=skips,
-                       norm=norm).double()
-    if norm:  # a weight that is not all ones, so that its gradient and its use are both checked
-        with torch.no_grad():
-            block.norm.weight.uniform_(0.5, 1.5)
+    block = with_random_norm_weights(MambaBlock(5, 6, 3, 4, 2, gmlp, {"learn": True, "init": "constant", "value": -1.0},
+                                                skips=skips, norm=norm).double())
     g = torch.Generator().manual_seed(4)
     u = torch.randn(3, 23, 5, generator=g, dtype=torch.float64)
     h0 = torch.randn(3, 6, 3, generator=g, dtype=torch.float64)

@@ -11,6 +11,7 @@ from torchrl.collectors import Collector
 from torchrl.data import Composite, Unbounded
 from torchrl.envs import Compose, EnvBase, InitTracker, TransformedEnv
 from torchrl.modules import set_recurrent_mode
+from norm_weights import with_random_norm_weights
 
 from ssm_imitation.keys import (ACTION, DONE, IS_INIT, MAMBA_CONV, MAMBA_SSM, NEXT, OBSERVATION, REWARD,
                                 TERMINATED, TRANSFORMER_CONTEXT, TRANSFORMER_FILL)
@@ -22,7 +23,7 @@ FACTORIES = {
     "mamba": lambda: Mamba(n_blocks=2),
     "mamba_gmlp": lambda: Mamba(gmlp=True, a_init={"learn": False, "init": "geometric", "value": -2.5}),
     "mamba_noskip": lambda: Mamba(skips=False),
-    "mamba_norm": lambda: _with_norm_weights(Mamba(n_blocks=2, norm=True, skips=False)),
+    "mamba_norm": lambda: with_random_norm_weights(Mamba(n_blocks=2, norm=True, skips=False)),
     "lstm": lambda: LSTM(),
     "transformer_w5": lambda: Transformer(context=5),
     "transformer_full": lambda: Transformer(context=None, max_len=64),
@@ -33,14 +34,6 @@ FACTORIES = {
 def _targets(lengths=(30, 38, 34), seed=4):
     g = torch.Generator().manual_seed(seed)
     return [torch.randn(n, 16, generator=g, dtype=torch.float64).cumsum(0) * 0.1 for n in lengths]
-
-
-def _with_norm_weights(model: Mamba) -> Mamba:
-    """RMSNorm weights that are not all ones, so that every path is seen to use them."""
-    with torch.no_grad():
-        for norm in [block.norm for block in model.blocks] + [model.norm_f]:
-            norm.weight.uniform_(0.5, 1.5)
-    return model
 
 
 def _fitted_replay(mode: str) -> Replay:

@@ -12,6 +12,7 @@ import pytest
 import torch
 from hydra.utils import instantiate
 from tensordict import TensorDict
+from norm_weights import with_random_norm_weights
 
 from ssm_imitation.config import compose
 from ssm_imitation.keys import ACTION, IS_INIT, NEXT, OBSERVATION
@@ -28,10 +29,7 @@ def _encoder(model: str, window: str, seed: int = 0, overrides: tuple[str, ...] 
                    "objective=absolute", *overrides])  # one-step commands (test_objective.py: chunks)
     enc = instantiate(cfg.model)  # the full window's Transformer holds the 30-step episode
     enc.set_normalization(torch.randn(16), torch.rand(16) + 0.5, torch.randn(16), torch.rand(16) + 0.5)
-    with torch.no_grad():  # RMSNorm weights that are not all ones, so that both paths are seen to use them
-        for norm in (m for m in enc.modules() if isinstance(m, torch.nn.RMSNorm)):
-            norm.weight.uniform_(0.5, 1.5)
-    return enc.eval()
+    return with_random_norm_weights(enc).eval()
 
 
 def _step_mode_actions(enc, obs: torch.Tensor, starts: torch.Tensor) -> torch.Tensor:

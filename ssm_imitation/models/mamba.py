@@ -86,7 +86,7 @@ class MambaBlock(nn.Module):
         super().__init__()
         self.d_inner, self.d_state, self.d_conv, self.dt_rank, self.gmlp = d_inner, d_state, d_conv, dt_rank, gmlp
         self.skips = bool(skips)
-        self.norm = nn.RMSNorm(d_model, eps=NORM_EPS) if norm else None
+        self.norm = nn.RMSNorm(d_model, eps=NORM_EPS) if norm else nn.Identity()
         self.in_proj = nn.Linear(d_model, d_inner * (2 if gmlp else 1), bias=False)
         self.conv1d = nn.Conv1d(d_inner, d_inner, d_conv, groups=d_inner, bias=True)  # its weights; see _conv
         self.x_proj = nn.Linear(d_inner, dt_rank + 2 * d_state, bias=False)
@@ -141,7 +141,7 @@ class MambaBlock(nn.Module):
         """u [B, T, d_model] -> (u + block(u) [B, T, d_model] (block(u) alone without `skips`), h trace
         [B, T, C, N], conv state [B, T, C, K-1]). `ssm` None: the block's branch as one numba op (CPU,
         `block_op.mamba_block_numba`); `ssm_torch`: in torch ops (any device, torch.export)."""
-        v = u if self.norm is None else self.norm(u)
+        v = self.norm(u)
         if ssm is None:
             out, hs, conv_next = mamba_block_numba(self, v, reset, h0, conv0)
         else:
@@ -275,7 +275,7 @@ class Mamba(Encoder):
                 lambda b: b.in_proj.weight, lambda b: b.conv1d.weight[:, 0, :], lambda b: b.conv1d.bias,
                 lambda b: b.x_proj.weight, lambda b: b.dt_proj.weight, lambda b: b.dt_proj.bias,
                 lambda b: b.A_log if learned else b.A_fixed, lambda b: b.D, lambda b: b.out_proj.weight)]
-            normed = blocks[0].norm is not None
+            normed = isinstance(self.norm_f, nn.RMSNorm)
             ones = np.ones(self.inp.out_features, dtype=v(self.inp.weight).dtype)
             norms = (tuple(v(b.norm.weight) if normed else ones for b in blocks),
                      v(self.norm_f.weight) if normed else ones)
@@ -318,9 +318,10 @@ def _fused_step(obs, reset, h_in, c_in, norm, has_base, inp_w, inp_b, in_w, conv
     chunk rows then channels). `norm`: obs_mean, obs_std, obs_clip [1], act_mean, act_std [chunk * act],
     act_lo, act_hi [act], act_base [act, obs] (added to every chunk row where `has_base`). The
     per-block arguments are tuples over the blocks (A as A_log when `a_learned`); `residual`: 1.0
-    with the blocks' residual, 0.0 without; where `normed`, RMSNorm with the weights `norm_w` (a tuple
-    over the blocks) before each block and `norm_f_w` before the head; `head`: 3 x (weight, bias). The normalisation and the
-    bounds are `Encoder`'s ops in the model's dtype; the layers (and the base) accumulate in float64.
+    with the blocks' residual, 0.0 without; where `normed`, RMSNorm with the weights `norm_w` (a
+    tuple over the blocks) before each block and `norm_f_w` before the head; `head`: 3 x (weight,
+    bias). The normalisation and the bounds are `Encoder`'s ops in the model's dtype; the layers (and
+    the base) accumulate in float64.
     """
     obs_mean, obs_std, obs_clip, act_mean, act_std, act_lo, act_hi, act_base = norm
     n_act = act_lo.shape[0]
@@ -332,7 +333,7 @@ def _fused_step(obs, reset, h_in, c_in, norm, has_base, inp_w, inp_b, in_w, conv
     rank = dt_w[0].shape[1]
     xn = np.empty(obs.shape[1], dtype=obs.dtype)
     u = np.empty(d_model)
-    un = np.empty(d_model)  # what a block's in_proj and the head see: u, or RMSNorm(u) where `normed`
+    un = np.empty(d_model)  # RMSNorm(u) where `normed`
     xz = np.empty(in_w[0].shape[0])
     xs = np.empty(nd)
     dbc = np.empty(x_w[0].shape[0])
@@ -349,11 +350,11 @@ def _fused_step(obs, reset, h_in, c_in, norm, has_base, inp_w, inp_b, in_w, conv
         for i in range(len(in_w)):
             iw, cw, cb, xw, dw, db, ar, dsk, ow = (in_w[i], conv_w[i], conv_b[i], x_w[i], dt_w[i], dt_b[i], a_raw[i],
                                                    d_skip[i], out_w[i])
-            _rms_norm(u, norm_w[i], normed, un)
+            seen = _rms_norm(u, norm_w[i], un) if normed else u  # what the block's in_proj sees
             for e in range(iw.shape[0]):
                 acc = 0.0
                 for j in range(d_model):
-                    acc += iw[e, j] * un[j]
+                    acc += iw[e, j] * seen[j]
                 xz[e] = acc
             for d in range(nd):  # causal conv over (state, new input), then SiLU
                 acc = cb[d] + cw[d, k - 1] * xz[d]
@@ -391,8 +392,7 @@ def _fused_step(obs, reset, h_in, c_in, norm, has_base, inp_w, inp_b, in_w, conv
                 for d in range(nd):
                     acc += ow[j, d] * y[d]
                 u[j] = residual * u[j] + acc
-        _rms_norm(u, norm_f_w, normed, un)
-        _dense(w1, b1, un, v1)
+        _dense(w1, b1, _rms_norm(u, norm_f_w, un) if normed else u, v1)
         _dense(w2, b2, v1, v2)
         for o in range(act.shape[1]):  # the head's last layer in the model's dtype, then denormalize_action
             acc = 0.0
@@ -410,18 +410,15 @@ def _fused_step(obs, reset, h_in, c_in, norm, has_base, inp_w, inp_b, in_w, conv
 
 
 @numba.njit(inline="always", cache=True)
-def _rms_norm(x, weight, normed, out):
-    """out = x / sqrt(mean(x**2) + NORM_EPS) * weight where `normed`, else x (float64)."""
-    if normed:
-        ms = 0.0
-        for j in range(x.shape[0]):
-            ms += x[j] * x[j]
-        r = 1.0 / math.sqrt(ms / x.shape[0] + NORM_EPS)
-        for j in range(x.shape[0]):
-            out[j] = x[j] * r * weight[j]
-    else:
-        for j in range(x.shape[0]):
-            out[j] = x[j]
+def _rms_norm(x, weight, out):
+    """out = x / sqrt(mean(x**2) + NORM_EPS) * weight (float64); returns out."""
+    ms = 0.0
+    for j in range(x.shape[0]):
+        ms += x[j] * x[j]
+    r = 1.0 / math.sqrt(ms / x.shape[0] + NORM_EPS)
+    for j in range(x.shape[0]):
+        out[j] = x[j] * r * weight[j]
+    return out
 
 
 @numba.njit(inline="always", cache=True)
